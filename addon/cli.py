@@ -13,11 +13,14 @@ import time
 
 from .core.extract import METHODS, extract_lights
 from .core.irradiance import ProbeIrradiance, irradiance_error
+from .core.horizon import horizon_is_a_row
 from .core.light_list import light_list_document, write_json_atomically
+from .core.lights import SUN_ANGLE_RULES
 from .core.overlay import overlay_png_pixels
 from .core.png import write_png
 from .core.probe import ProbeError, prepare_radiance
 from .core.probe_file import file_sha256, read_probe_pixels
+from .core.sphere import euler_xyz_matrix
 
 BUNDLED_PREFIX = "bundled:"
 
@@ -64,6 +67,14 @@ def build_parser():
     extract.add_argument("--rotation", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("DEG_X", "DEG_Y", "DEG_Z"),
                          help="a Mapping node's XYZ Euler rotation of the Environment Texture, in degrees")
     extract.add_argument("--strength", type=float, default=1.0, help="the world's Background strength (default 1)")
+    extract.add_argument("--horizon-split", action="store_true",
+                         help="cut along the world's horizon first, so that no light stands for sky and ground at "
+                              "once (needs a --rotation about Z only; otherwise a warning and no split)")
+    extract.add_argument("--sun-angle", choices=SUN_ANGLE_RULES, default="region",
+                         help="each light's sun_angle (its angular diameter, for soft shadows): hard (0), region "
+                              "(the cone of its region's solid angle) or spread (the cone its energy is spread "
+                              "over); default region")
+    extract.add_argument("--angle-scale", type=float, default=1.0, help="factor on every sun_angle (default 1)")
     extract.add_argument("--force-aspect", action="store_true", help="accept an image that is not 2:1")
     return parser
 
@@ -76,15 +87,23 @@ def run_extract(arguments):
         require_writable(path)
     if not arguments.strength >= 0.0:
         raise ProbeError(f"--strength must be a non-negative number, got {arguments.strength}")
+    if not 0.0 <= arguments.angle_scale < float("inf"):
+        raise ProbeError(f"--angle-scale must be a non-negative number, got {arguments.angle_scale}")
     started = time.perf_counter()
     radiance = prepare_radiance(read_probe_pixels(probe_path), arguments.force_aspect, name=probe_path)
     loaded = time.perf_counter()
+    horizon_split = arguments.horizon_split and horizon_is_a_row(euler_xyz_matrix(arguments.rotation))
+    if arguments.horizon_split and not horizon_split:
+        print("warning: --rotation tilts the world's up axis, so its horizon is no row of the image: no horizon "
+              "split", file=sys.stderr)
     light_set = extract_lights(radiance, arguments.count, method=arguments.method,
-                               rotation_euler_deg=arguments.rotation, strength_scale=arguments.strength)
+                               rotation_euler_deg=arguments.rotation, strength_scale=arguments.strength,
+                               horizon_split=horizon_split)
     extracted = time.perf_counter()
     error = irradiance_error(ProbeIrradiance(radiance), light_set)
     document = light_list_document(light_set, os.path.abspath(probe_path), file_sha256(probe_path),
-                                   extra={"irradiance_error": error})
+                                   extra={"irradiance_error": error}, sun_angle_rule=arguments.sun_angle,
+                                   sun_angle_scale=arguments.angle_scale)
     written = []
     try:
         if arguments.overlay:

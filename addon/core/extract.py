@@ -3,6 +3,7 @@
 import numpy as np
 
 from .energy import EnergyMap
+from .horizon import horizon_halves, horizon_is_a_row, share_counts
 from .lights import LightSet, region_lights
 from .median_cut import median_cut_regions
 from .probe import ProbeError
@@ -13,12 +14,14 @@ METHODS = {"median-cut": median_cut_regions, "variance": variance_cut_regions}
 
 
 def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0, 0.0, 0.0),
-                   lookup_matrix=None, strength_scale=1.0):
+                   lookup_matrix=None, strength_scale=1.0, horizon_split=False):
     """Split validated radiance (H x W x 3 float32, row 0 at the top) into ``count`` lights.
 
     The probe is seen through a Mapping node rotation (``rotation_euler_deg``, Blender XYZ
     Euler in degrees) or, for anything more general, an explicit ``lookup_matrix`` taking
     world directions to image directions; ``strength_scale`` is the Background strength.
+    ``horizon_split`` cuts along the world's horizon first (see horizon.py); it needs a
+    lookup that keeps the up axis (check with horizon_is_a_row) and at least two lights.
     """
     height, width = radiance.shape[:2]
     if not 1 <= count <= height * width:
@@ -28,8 +31,31 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
     if lookup_matrix is None:
         lookup_matrix = euler_xyz_matrix(rotation_euler_deg)
     energy_map = EnergyMap(radiance)
-    regions = METHODS[method](energy_map, count)
+    if horizon_split:
+        if not horizon_is_a_row(lookup_matrix):
+            raise ProbeError("a horizon split needs a lookup that keeps the world's up axis (no rotation, or a "
+                             "turn about Z only); this one tilts it")
+        regions = horizon_split_regions(energy_map, count, method)
+    else:
+        regions = METHODS[method](energy_map, count)
     lights = region_lights(radiance, regions, np.asarray(lookup_matrix, np.float64), strength_scale)
     return LightSet(lights=lights, width=width, height=height, method=method,
                     strength_scale=float(strength_scale),
-                    rotation_euler_deg=tuple(float(a) for a in rotation_euler_deg))
+                    rotation_euler_deg=tuple(float(a) for a in rotation_euler_deg), horizon_split=horizon_split)
+
+
+def horizon_split_regions(energy_map, count, method):
+    """Regions of ``method`` after a first cut at the horizon row.
+
+    The median cut gives each side lights in proportion to its energy, so that every light
+    still stands for about the same energy; the variance cut lets the two sides compete for
+    cuts by their variance, as it does for any two regions.
+    """
+    halves = horizon_halves(energy_map.width, energy_map.height)
+    if method == "variance":
+        if count < 2:
+            raise ProbeError(f"a horizon split needs at least 2 lights, got {count}")
+        return variance_cut_regions(energy_map, count, initial_regions=list(halves))
+    counts = share_counts(count, [energy_map.region_energy(*half) for half in halves],
+                          [(x1 - x0) * (y1 - y0) for x0, y0, x1, y1 in halves])
+    return [region for half, share in zip(halves, counts) for region in median_cut_regions(energy_map, share, half)]

@@ -8,12 +8,16 @@ import json
 import os
 import tempfile
 
+from .lights import sun_angle
+
 FORMAT = "median-cut-lights"
 VERSION = 1
 
 
-def light_list_document(light_set, source_path, source_sha256, extra=None):
-    """The JSON-ready dict for a LightSet computed from the probe at ``source_path``."""
+def light_list_document(light_set, source_path, source_sha256, extra=None, sun_angle_rule="region",
+                        sun_angle_scale=1.0):
+    """The JSON-ready dict for a LightSet computed from the probe at ``source_path``; each light's
+    ``sun_angle`` is the angle a sun gets under ``sun_angle_rule`` times ``sun_angle_scale``."""
     document = {
         "format": FORMAT,
         "version": VERSION,
@@ -23,10 +27,13 @@ def light_list_document(light_set, source_path, source_sha256, extra=None):
         "count": len(light_set.lights),
         "strength_scale": light_set.strength_scale,
         "rotation_euler_deg": list(light_set.rotation_euler_deg),
+        "horizon_split": light_set.horizon_split,
+        "sun_angle_rule": {"rule": sun_angle_rule, "scale": sun_angle_scale},
         "total_rgb": list(light_set.total_rgb),
         "lights": [
             {"direction": list(light.direction), "rgb": list(light.rgb), "strength": light.strength,
              "color": list(light.color), "solid_angle": light.solid_angle, "angle": light.angle,
+             "spread_angle": light.spread_angle, "sun_angle": sun_angle(light, sun_angle_rule, sun_angle_scale),
              "region": list(light.region), "centroid_px": list(light.centroid_px)}
             for light in light_set.lights
         ],

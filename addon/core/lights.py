@@ -4,6 +4,15 @@ A region's light sits at the energy-weighted mean of its pixel directions; its r
 region's summed radiance times solid angle, which is exactly the irradiance a Blender sun
 must have to deliver the same light to a surface facing it.
 
+Two sizes are kept for a sun's angle (its angular diameter, which sets how soft its shadows
+are): ``angle``, the cone of the region's solid angle, and ``spread_angle``, the cone over
+which the region's energy is actually spread. The latter is the uniform cone with the same
+energy-weighted mean cosine to the light's direction: for a cone of half-angle a the mean
+cosine is (1 + cos a) / 2, and the region's mean cosine is |sum E w| / sum E (the length of
+the mean direction), so a = acos(2 |sum E w| / sum E - 1). A point of light gives 0, light
+spread evenly over a cap gives that cap, and 1 - cos being theta^2 / 2 to second order, this is
+the cone of the same energy-weighted angular variance.
+
 All sums are float64. Because lat-long pixel directions separate into a row factor and a
 column factor, one sweep over the image gives every region's moments: the rows are taken
 in chunks that one set of regions crosses, each chunk is converted to float64 once (while
@@ -17,7 +26,8 @@ import numpy as np
 
 from .color import REC709_LUMA, luminance
 from .parallel import in_threads
-from .sphere import column_azimuths, cone_angle, pixel_direction, row_polar_angles, row_solid_angles
+from .sphere import (column_azimuths, cone_angle, mean_cosine_cone_angle, pixel_direction, row_polar_angles,
+                     row_solid_angles)
 
 CHUNK_PIXELS = 1 << 18  # pixels converted to float64 per step: small enough to stay in cache
 
@@ -32,6 +42,20 @@ class Light:
     angle: float  # angular diameter of a cone of that solid angle, radians
     region: tuple  # (x0, y0, x1, y1) half-open, y from the top row
     centroid_px: tuple  # energy centroid (x, y) in pixel units, y from the top
+    spread_angle: float  # angular diameter of the cone the region's energy is spread over, radians
+
+
+SUN_ANGLE_RULES = ("hard", "region", "spread")
+MAX_SUN_ANGLE = np.pi  # Blender's limit for a sun's angle
+
+
+def sun_angle(light, rule, scale=1.0):
+    """The angle a sun standing for ``light`` gets: 0 (``hard``, Debevec's point lights), its
+    region's cone (``region``) or its energy's spread (``spread``), times ``scale``, at most pi."""
+    if rule not in SUN_ANGLE_RULES:
+        raise ValueError(f"sun angle rule must be one of {SUN_ANGLE_RULES}, got {rule!r}")
+    size = {"hard": 0.0, "region": light.angle, "spread": light.spread_angle}[rule]
+    return float(min(size * scale, MAX_SUN_ANGLE))
 
 
 @dataclass(frozen=True)
@@ -42,6 +66,7 @@ class LightSet:
     method: str
     strength_scale: float
     rotation_euler_deg: tuple
+    horizon_split: bool = False  # whether the horizon was cut first (horizon.py)
 
     @property
     def total_rgb(self):
@@ -59,11 +84,14 @@ def region_lights(radiance, regions, lookup_matrix=None, strength_scale=1.0):
     for (x0, y0, x1, y1), moment in zip(regions, moments):
         rgb = strength_scale * moment.rgb
         if moment.energy > 0.0:
-            image_direction = moment.direction_sum / np.linalg.norm(moment.direction_sum)
+            length = np.linalg.norm(moment.direction_sum)
+            image_direction = moment.direction_sum / length
             centroid = tuple(moment.centroid_sum / moment.energy)
+            spread = float(mean_cosine_cone_angle(length / moment.energy))
         else:
             centroid = ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
             image_direction = pixel_direction(*centroid, width, height)
+            spread = 0.0
         direction = to_world @ image_direction
         direction /= np.linalg.norm(direction)
         strength = float(luminance(rgb))
@@ -72,7 +100,7 @@ def region_lights(radiance, regions, lookup_matrix=None, strength_scale=1.0):
         lights.append(Light(
             direction=_floats(direction), rgb=_floats(rgb), strength=strength, color=_floats(color),
             solid_angle=solid_angle, angle=float(cone_angle(solid_angle)),
-            region=(int(x0), int(y0), int(x1), int(y1)), centroid_px=_floats(centroid)))
+            region=(int(x0), int(y0), int(x1), int(y1)), centroid_px=_floats(centroid), spread_angle=spread))
     return lights
 
 

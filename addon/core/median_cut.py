@@ -12,9 +12,10 @@ import math
 import numpy as np
 
 
-def median_cut_regions(energy_map, count):
-    """Half-open pixel rectangles (x0, y0, x1, y1), y from the top row, tiling the image."""
-    regions = [(0, 0, energy_map.width, energy_map.height)]
+def median_cut_regions(energy_map, count, bounds=None):
+    """Half-open pixel rectangles (x0, y0, x1, y1), y from the top row, tiling the image
+    (or the rectangle ``bounds`` of it)."""
+    regions = [bounds or (0, 0, energy_map.width, energy_map.height)]
     while len(regions) < count:
         splittable = [k for k, r in enumerate(regions) if (r[2] - r[0]) * (r[3] - r[1]) > 1]
         wanted = count - len(regions)

@@ -59,3 +59,9 @@ def euler_xyz_matrix(degrees):
 def cone_angle(solid_angle):
     """Full apex angle (angular diameter) of a cone subtending ``solid_angle``: 2*acos(1 - omega/2pi)."""
     return 2.0 * np.arccos(np.clip(1.0 - np.asarray(solid_angle, np.float64) / (2.0 * np.pi), -1.0, 1.0))
+
+
+def mean_cosine_cone_angle(mean_cosine):
+    """Full apex angle of the uniform cone whose directions have mean cosine ``mean_cosine`` to its
+    axis: (1 + cos a) / 2 = mean cosine, so the diameter is 2*acos(2 * mean_cosine - 1)."""
+    return 2.0 * np.arccos(np.clip(2.0 * np.asarray(mean_cosine, np.float64) - 1.0, -1.0, 1.0))

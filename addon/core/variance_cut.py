@@ -41,8 +41,11 @@ from .sphere import column_azimuths, row_polar_angles
 NOISE = 1e-12
 
 
-def variance_cut_regions(energy_map, count):
+def variance_cut_regions(energy_map, count, initial_regions=None):
     """Half-open pixel rectangles (x0, y0, x1, y1), y from the top row, tiling the image.
+
+    ``initial_regions`` (a tiling to start from, e.g. the two sides of the horizon) compete
+    for the cuts by their variance like any other region.
 
     Black or single-cluster regions (no variance left) are cut last, brightest first,
     at their geometric middle; single pixels are never cut.
@@ -60,7 +63,8 @@ def variance_cut_regions(energy_map, count):
         heapq.heappush(heap, (-variance, -energy, order, region))
         order += 1
 
-    add((0, 0, energy_map.width, energy_map.height))
+    for region in initial_regions or [(0, 0, energy_map.width, energy_map.height)]:
+        add(region)
     while len(finished) + len(heap) < count:
         region = heapq.heappop(heap)[3]
         for half in moments.best_split(region):

@@ -12,7 +12,8 @@ from addon.core.sphere import euler_xyz_matrix
 from tests.conftest import REPO
 from tests.exr_files import write_exr
 
-LIGHT_KEYS = {"direction", "rgb", "strength", "color", "solid_angle", "angle", "region", "centroid_px"}
+LIGHT_KEYS = {"direction", "rgb", "strength", "color", "solid_angle", "angle", "spread_angle", "sun_angle", "region",
+              "centroid_px"}
 
 
 def run_cli(*arguments):

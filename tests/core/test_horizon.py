@@ -1,0 +1,104 @@
+"""The horizon split: a first cut at the world's horizon, then each method on the two sides."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from addon.core.extract import extract_lights
+from addon.core.horizon import horizon_is_a_row, share_counts
+from addon.core.probe import ProbeError
+from addon.core.sphere import row_solid_angles
+from tests.core.invariants import coverage
+
+
+def z_turn(degrees):
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def x_turn(degrees):
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+@pytest.mark.parametrize("matrix, keeps", [
+    (np.eye(3), True),
+    (z_turn(73.0), True),
+    (np.diag([2.0, 0.5, -1.0]), True),  # scales and a flipped up axis keep the horizontal plane
+    (x_turn(0.5), False),
+    (z_turn(30.0) @ x_turn(90.0), False),
+])
+def test_the_horizon_is_a_row_only_while_the_up_axis_is_kept(matrix, keeps):
+    assert horizon_is_a_row(matrix) is keeps
+
+
+@pytest.mark.parametrize("count, energies, capacities, expected", [
+    (16, (3.0, 1.0), (512, 512), [12, 4]),
+    (16, (1.0, 0.0), (512, 512), [15, 1]),  # a black ground still gets its one region
+    (5, (1.0, 1.0), (512, 512), [3, 2]),  # equal remainders: the first side first
+    (10, (9.0, 1.0), (4, 512), [4, 6]),  # a side cannot have more lights than pixels
+    (2, (1e-9, 1.0), (8, 8), [1, 1]),
+])
+def test_lights_are_shared_in_proportion_to_energy(count, energies, capacities, expected):
+    assert share_counts(count, energies, np.array(capacities)) == expected
+
+
+def straddles(region, height):
+    return region[1] < height // 2 < region[3]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 8), st.data(), st.sampled_from(["median-cut", "variance"]))
+def test_no_region_straddles_the_horizon(half_height, data, method):
+    height, width = 2 * half_height, 4 * half_height
+    radiance = data.draw(arrays(np.float32, (height, width, 3), elements=st.floats(0, 100, width=32)))
+    radiance[0, 0] += 1.0  # some light
+    count = data.draw(st.integers(2, height * width))
+    light_set = extract_lights(radiance, count, method=method, horizon_split=True)
+    regions = [light.region for light in light_set.lights]
+    assert len(regions) == count and light_set.horizon_split
+    assert (coverage(regions, height, width) == 1).all()
+    assert not any(straddles(region, height) for region in regions)
+
+
+def test_median_cut_sides_get_lights_in_proportion_to_their_energy():
+    height, width = 32, 64
+    radiance = np.zeros((height, width, 3), np.float32)
+    radiance[:16] = 3.0  # the sky: three times the radiance of the ground
+    radiance[16:] = 1.0
+    light_set = extract_lights(radiance, 16, horizon_split=True)
+    sky = [light for light in light_set.lights if light.region[3] <= 16]
+    assert len(sky) == 12  # both halves cover the same solid angle, so energies are 3 : 1
+    for light in light_set.lights:  # every light stays on its own side of the horizon
+        assert (light.direction[2] > 0) == (light in sky)
+
+
+def test_a_black_ground_keeps_every_light_but_one_in_the_sky():
+    radiance = np.zeros((16, 32, 3), np.float32)
+    radiance[:8, ::3] = 5.0
+    light_set = extract_lights(radiance, 8, horizon_split=True)
+    lit = [light for light in light_set.lights if light.strength > 0]
+    assert len(lit) == 7 and all(light.direction[2] > 0 for light in lit)
+    solid_angles = row_solid_angles(16, 32)
+    assert sum(light.solid_angle for light in light_set.lights if light.region[1] >= 8) == pytest.approx(
+        solid_angles[8:].sum() * 32, rel=1e-12)  # the one ground region is the whole lower half
+
+
+def test_without_the_split_a_region_can_straddle_the_horizon():
+    radiance = np.ones((16, 32, 3), np.float32)
+    # the sphere is wider than high, so the first median cut runs between columns: both halves straddle
+    assert all(straddles(light.region, 16) for light in extract_lights(radiance, 2).lights)
+    split = extract_lights(radiance, 2, horizon_split=True).lights
+    assert sorted(light.region for light in split) == [(0, 0, 32, 8), (0, 8, 32, 16)]
+
+
+def test_a_tilted_lookup_or_a_single_light_is_refused():
+    radiance = np.ones((16, 32, 3), np.float32)
+    with pytest.raises(ProbeError, match="tilts"):
+        extract_lights(radiance, 8, lookup_matrix=x_turn(20.0), horizon_split=True)
+    for method in ("median-cut", "variance"):
+        with pytest.raises(ProbeError, match="at least 2 lights"):
+            extract_lights(radiance, 1, method=method, horizon_split=True)
+    assert len(extract_lights(radiance, 8, lookup_matrix=z_turn(20.0), horizon_split=True).lights) == 8
