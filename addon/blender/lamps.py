@@ -6,33 +6,30 @@ own lights. The collection also keeps the light-list document for exporting.
 """
 
 import json
-import math
 
 import bpy
 from mathutils import Vector
 
 from ..core.light_list import light_list_document
+from ..core.lights import sun_angle
 
 COLLECTION_NAME = "Median Cut Lights"
 LAMP_NAME = "Median Cut Light"  # followed by the light's index
 DOCUMENT_KEY = "median_cut_lights_document"  # on the collection: the light-list JSON it was made from
 LAMP_KEY = "median_cut_lights_index"  # on each lamp object: its light's index
-SHADOW_SOFTNESS = ("HARD", "REGION")
 
 
-def create_constellation(scene, light_set, shadow_softness="HARD", angle_scale=1.0, document=None,
+def create_constellation(scene, light_set, sun_angle_rule="hard", angle_scale=1.0, document=None,
                          in_reflections=True):
     """Replace the scene's constellation with one sun per light of ``light_set``.
 
     Each sun's strength is its light's irradiance, its colour the light's colour and its
     -Z axis points along -direction (light travels from the light's direction). Its angle is
-    0 for HARD shadows or ``angle_scale`` times its region's angular diameter for REGION.
+    core.lights.sun_angle under ``sun_angle_rule`` ("hard", "region" or "spread") times ``angle_scale``.
     ``document`` is the light-list dict kept for export (built without a source if omitted).
     ``in_reflections`` False makes the suns invisible to glossy rays (Cycles), for when the
     world itself still lights reflections: the light is then not counted twice.
     """
-    if shadow_softness not in SHADOW_SOFTNESS:
-        raise ValueError(f"shadow_softness must be one of {SHADOW_SOFTNESS}, got {shadow_softness!r}")
     collection = find_constellation(scene)
     if collection is None:
         collection = bpy.data.collections.new(COLLECTION_NAME)
@@ -45,7 +42,7 @@ def create_constellation(scene, light_set, shadow_softness="HARD", angle_scale=1
         sun = bpy.data.lights.new(name, "SUN")
         sun.energy = light.strength
         sun.color = light.color
-        sun.angle = 0.0 if shadow_softness == "HARD" else min(light.angle * angle_scale, math.pi)
+        sun.angle = sun_angle(light, sun_angle_rule, angle_scale)
         lamp = bpy.data.objects.new(name, sun)
         lamp.rotation_mode = "QUATERNION"
         lamp.rotation_quaternion = Vector(light.direction).to_track_quat("Z", "Y")

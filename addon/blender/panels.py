@@ -14,9 +14,10 @@ def draw_panel(layout, context):
     column = layout.column()
     column.prop(settings, "count")
     column.prop(settings, "method")
+    column.prop(settings, "horizon_split")
     column.prop(settings, "shadow_softness")
     row = column.row()
-    row.active = settings.shadow_softness == "REGION"
+    row.active = settings.shadow_softness != "HARD"
     row.prop(settings, "angle_scale")
     column.prop(settings, "hide_world_lighting")
     row = column.row()

@@ -18,16 +18,25 @@ def light_options():
                    ("VARIANCE", "Variance", "Viriyothai & Debevec 2009: every cut minimises the halves' "
                     "energy-weighted spread; usually a lower irradiance error, about 2-3x slower")],
             description="How the HDRI is split into one region per lamp"),
+        "horizon_split": BoolProperty(
+            name="Split at Horizon", default=False,
+            description="Cut the HDRI along the world's horizon first, so that no lamp stands for sky and ground "
+                        "at once (a lamp straddling it shines from near or below the ground). Needs a Mapping "
+                        "rotation about Z only; otherwise the lamps are made without the split and a warning says so"),
         "shadow_softness": EnumProperty(
             name="Shadows", default="HARD",
             items=[("HARD", "Hard", "Every sun has angle 0: sharp shadows, as in Debevec's paper"),
                    ("REGION", "Region Size",
                     "Every sun's angle is the angular diameter of the part of the sky it stands for "
-                    "(times Angle Scale): softer shadows")],
+                    "(times Angle Scale): softer shadows"),
+                   ("SPREAD", "Energy Spread",
+                    "Every sun's angle is the cone its part of the sky's light is spread over (the cone of the same "
+                    "energy-weighted mean cosine, times Angle Scale): soft where the light is diffuse, sharp where it "
+                    "comes from a small bright source")],
             description="How soft the suns' shadows are"),
         "angle_scale": FloatProperty(
             name="Angle Scale", default=1.0, min=0.0, soft_max=2.0,
-            description="Multiplies each sun's region-size angle (Region Size shadows only)"),
+            description="Multiplies each sun's angle (Region Size and Energy Spread shadows)"),
         "hide_world_lighting": BoolProperty(
             name="Hide World Lighting", default=True,
             description="Keep the world visible to the camera but stop it lighting the scene, so that the "
@@ -47,6 +56,7 @@ def light_options():
 
 LIGHT_OPTION_NAMES = tuple(light_options())
 CORE_METHODS = {"MEDIAN_CUT": "median-cut", "VARIANCE": "variance"}  # the method option -> extract_lights
+SUN_ANGLE_RULES = {"HARD": "hard", "REGION": "region", "SPREAD": "spread"}  # shadow_softness -> core.lights.sun_angle
 
 
 class MedianCutLightsSettings(bpy.types.PropertyGroup):

@@ -6,13 +6,14 @@ import bpy
 
 from ...core.color import luminance
 from ...core.extract import extract_lights
+from ...core.horizon import horizon_is_a_row
 from ...core.irradiance import cached_probe_irradiance, irradiance_error
 from ...core.light_list import light_list_document
 from ...core.mapping import rotation_euler_degrees, world_radiance
 from ...core.probe import ProbeError
 from ..lamps import constellation_world, create_constellation
 from ..preview import show_region_preview
-from ..properties import CORE_METHODS, light_options
+from ..properties import CORE_METHODS, SUN_ANGLE_RULES, light_options
 from ..world_probe import find_world_probe, read_probe_pixels
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
@@ -21,8 +22,9 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
     """Replace the world's lighting by sun lamps placed with Debevec's median cut of its HDRI.
 
     Properties: count (number of lamps, 1 to the image's pixel count), method ('MEDIAN_CUT'
-    or 'VARIANCE', the region split), shadow_softness
-    ('HARD': angle 0; 'REGION': each region's angular diameter times angle_scale),
+    or 'VARIANCE', the region split), horizon_split (cut at the world's horizon first), shadow_softness
+    ('HARD': angle 0; 'REGION': each region's angular diameter; 'SPREAD': the cone its light is
+    spread over; both times angle_scale),
     hide_world_lighting (world stays visible to the camera only), keep_glossy (the world also
     lights glossy reflections and the lamps then light diffuse only), preview (make the 'Median Cut Regions' image). Re-running replaces the
     previous lamps; on any error the scene is left as it was
@@ -49,7 +51,8 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             pixels = read_probe_pixels(probe.image)
             progress.update(0.5)
             radiance = world_radiance(pixels.radiance, probe.lookup_matrix)
-            light_set = _extract(probe, radiance, self.count, CORE_METHODS[self.method])
+            horizon_split = self.horizon_split and horizon_is_a_row(probe.lookup_matrix) and self.count > 1
+            light_set = _extract(probe, radiance, self.count, CORE_METHODS[self.method], horizon_split)
             progress.update(0.9)
             probe_irradiance = cached_probe_irradiance(radiance, key=f"{pixels.sha256}:{radiance.shape}:"
                                                                       f"{probe.lookup_matrix.tobytes().hex()}")
@@ -59,7 +62,9 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             return {"CANCELLED"}
         finally:
             progress.end()
-        document = light_list_document(light_set, pixels.source_path, pixels.sha256, extra={
+        rule = SUN_ANGLE_RULES[self.shadow_softness]
+        document = light_list_document(light_set, pixels.source_path, pixels.sha256, sun_angle_rule=rule,
+                                       sun_angle_scale=self.angle_scale, extra={
             "irradiance_error": quality,
             "blender": {"world": probe.world.name, "image": probe.image.name, "reader": pixels.reader,
                         "lookup_matrix": probe.lookup_matrix.tolist(), "shadow_softness": self.shadow_softness,
@@ -68,7 +73,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         if previous_world is not None and previous_world != probe.world:
             restore_world_lighting(previous_world)  # the scene's world was swapped since the last run
         world_in_reflections = self.hide_world_lighting and self.keep_glossy
-        create_constellation(scene, light_set, self.shadow_softness, self.angle_scale, document,
+        create_constellation(scene, light_set, rule, self.angle_scale, document,
                              in_reflections=not world_in_reflections)
         if self.hide_world_lighting:
             hide_world_lighting(probe.world, keep_glossy=self.keep_glossy)
@@ -76,6 +81,10 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             restore_world_lighting(probe.world)
         if self.preview:
             show_region_preview(pixels.radiance, light_set)
+        if self.horizon_split and not horizon_split:
+            self.report({"WARNING"}, "No horizon split: " + ("one lamp cannot be split" if self.count == 1 else
+                                                               "the world's Mapping tilts its up axis, so the horizon "
+                                                               "is no row of the HDRI"))
         irradiance = float(luminance(light_set.total_rgb))
         self.report({"INFO"}, f"Created {len(light_set.lights)} lights from '{probe.image.name}' in "
                               f"{time.perf_counter() - started:.2f} s; total irradiance {irradiance:.4g} W/m²; "
@@ -83,7 +92,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         return {"FINISHED"}
 
 
-def _extract(probe, radiance, count, method):
+def _extract(probe, radiance, count, method, horizon_split):
     """The LightSet of a world probe (``radiance``: its pixels as the world sees them),
     refusing a world that gives no light."""
     if probe.strength <= 0.0:
@@ -91,7 +100,8 @@ def _extract(probe, radiance, count, method):
                          "the world gives no light to turn into lamps")
     return extract_lights(radiance, count, method=method,
                           rotation_euler_deg=rotation_euler_degrees(probe.lookup_matrix),
-                          lookup_matrix=probe.lookup_matrix, strength_scale=probe.strength)
+                          lookup_matrix=probe.lookup_matrix, strength_scale=probe.strength,
+                          horizon_split=horizon_split)
 
 
 class _Progress:
