@@ -13,11 +13,16 @@ import tempfile
 from ..core.probe import ProbeError
 from ..core.probe_file import read_probe_pixels
 
-ENGINES = ("CYCLES",)
+ENGINES = ("CYCLES", "EEVEE")
 LAMP_METHODS = ("median-cut", "variance")  # the add-on's ways of splitting the probe into regions
-SHADOW_SOFTNESS = ("HARD", "REGION")  # the add-on's sun angles: 0, or the region's angular diameter times a scale
+SHADOW_SOFTNESS = ("HARD", "REGION", "SPREAD")  # the add-on's sun angles: 0, the region's or its light's cone
 DEFAULT_SHADOW_SOFTNESS = "HARD"  # the add-on's default (addon/blender/properties.py)
 DEFAULT_ANGLE_SCALE = 1.0
+REFLECTIONS = ("world", "lamps")  # glossy rays see the world HDRI (lamps light diffuse only), or only the lamps
+HORIZON_SPLITS = {"yes": True, "no": False}
+DEFAULT_HORIZON_SPLIT = "no"  # the add-on's default
+MATERIALS = ("scene", "diffuse")
+DIFFUSE_ALBEDO = 0.7  # --materials diffuse: every material a grey Lambertian of the course's matte albedo
 DEFAULT_PROBES = ("forest.exr", "sunset.exr")  # bundled with every Blender: runs on a fresh machine
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DEFAULT_SCENE = os.path.join(REPO_ROOT, "blend_scenes", "course_scene.blend")
@@ -99,6 +104,13 @@ def engine_name(text):
     return text.upper()
 
 
+class SingleEngine(argparse.Action):
+    """--engine X: the older spelling of --engines X."""
+
+    def __call__(self, parser, namespace, value, option_string=None):
+        setattr(namespace, self.dest, [value])
+
+
 def build_parser():
     parser = OneLineParser(prog="compare", description=DESCRIPTION, epilog=EPILOG,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -116,7 +128,9 @@ def build_parser():
                              "and/or variance (Viriyothai & Debevec 2009); each is a row of lamp renders "
                              "(default: median-cut)")
     parser.add_argument("--samples", type=positive_int, default=16, metavar="SPP",
-                        help="samples per pixel of the lamp renders (default: 16)")
+                        help="samples per pixel of the lamp renders, in each engine: Cycles path samples; EEVEE "
+                             "render (anti-aliasing) samples, also those of its one world-lit render (default: "
+                             "16; Blender's own EEVEE default is 64)")
     parser.add_argument("--world-samples", nargs="+", type=positive_int, default=[4, 16, 64, 256],
                         metavar="SPP",
                         help="samples per pixel of the renders lit by the world HDRI itself, the analogue "
@@ -127,23 +141,42 @@ def build_parser():
     parser.add_argument("--resolution-percent", type=percent, default=50, metavar="P",
                         help="render size as a percentage of the scene's (600x333 for the course "
                              "scene; default: 50)")
-    parser.add_argument("--engine", type=engine_name, default="CYCLES",
-                        help="render engine (default and only choice so far: CYCLES, on the CPU)")
+    parser.add_argument("--engines", nargs="+", type=engine_name, default=["CYCLES"], metavar="ENGINE",
+                        help="render engines, each a group of rows measured against the same Cycles reference: "
+                             "CYCLES (path tracing on the CPU: the world HDRI at each --world-samples, and the "
+                             "lamps) and/or EEVEE (rasterised: the world HDRI with EEVEE's own world lighting and "
+                             "its default sun extraction, and the lamps with shadows from EEVEE's shadow maps; "
+                             "EEVEE draws through the GPU, or Mesa's llvmpipe on the CPU where there is none); "
+                             "default: CYCLES")
+    parser.add_argument("--engine", type=engine_name, dest="engines", action=SingleEngine,
+                        help="one render engine: the same as --engines ENGINE")
     parser.add_argument("--rotation", nargs=3, type=float, default=[0.0, 0.0, 0.0],
                         metavar=("X", "Y", "Z"),
                         help="turn every probe by this XYZ Euler rotation in degrees, through the world's "
                              "Mapping node (default: 0 0 0, as in the course)")
+    parser.add_argument("--horizon-split", nargs="+", choices=HORIZON_SPLITS, default=[DEFAULT_HORIZON_SPLIT],
+                        metavar="YES/NO",
+                        help="whether the probe is cut along the world's horizon before the lamps' regions are "
+                             "made (yes, no, or both as rows of their own; default: the add-on's, "
+                             f"{DEFAULT_HORIZON_SPLIT}); needs a --rotation about Z only")
     parser.add_argument("--shadow-softness", nargs="+", choices=SHADOW_SOFTNESS, default=[DEFAULT_SHADOW_SOFTNESS],
                         type=str.upper, metavar="SHADOWS",
                         help="the lamps' shadows, each a row of lamp renders per --lamp-methods: HARD (angle 0, "
-                             "as in Debevec's paper) and/or REGION (each sun as wide as its part of the sky, "
-                             f"times each --angle-scales; default: {DEFAULT_SHADOW_SOFTNESS})")
+                             "as in Debevec's paper), REGION (each sun as wide as its part of the sky) and/or "
+                             "SPREAD (each sun as wide as the cone its part of the sky's light is spread over), "
+                             f"the last two times each --angle-scales (default: {DEFAULT_SHADOW_SOFTNESS})")
     parser.add_argument("--angle-scales", nargs="+", type=angle_scale, metavar="S",
-                        help="factors on the REGION suns' angles, one row of lamp renders each "
+                        help="factors on the REGION and SPREAD suns' angles, one row of lamp renders each "
                              f"(default: {DEFAULT_ANGLE_SCALE:g}; HARD shadows have none)")
-    parser.add_argument("--world-in-reflections", action="store_true",
-                        help="let glossy reflections still see the world HDRI in the lamp renders (by default "
-                             "the world is seen by the camera only and the lamps do all the lighting)")
+    parser.add_argument("--reflections", nargs="+", choices=REFLECTIONS, default=["world"],
+                        help="what glossy surfaces reflect in the lamp renders, each a row of its own: world (the "
+                             "world HDRI, as the add-on's World in Reflections; the lamps then light diffuse "
+                             "surfaces only) and/or lamps (the world is seen by the camera only and the lamps do "
+                             "all the lighting, mirrors included); default: world")
+    parser.add_argument("--materials", choices=MATERIALS, default="scene",
+                        help="scene (the scene's own materials) or diffuse (every material a grey Lambertian "
+                             f"of albedo {DIFFUSE_ALBEDO:g}: judges where the lamps are, apart from reflections, "
+                             "which the median cut is not made for; default: scene)")
     parser.add_argument("--out", default=os.path.join("out", "compare"), metavar="DIR",
                         help="folder for results.json, images and index.html (default: out/compare)")
     parser.add_argument("--force", action="store_true",
@@ -189,8 +222,12 @@ def check_options(options, default_probe_folder):
     options.shadow_softness = [s for s in SHADOW_SOFTNESS if s in options.shadow_softness]
     if options.angle_scales is None:
         options.angle_scales = [DEFAULT_ANGLE_SCALE]
-    elif "REGION" not in options.shadow_softness:
-        raise OptionError("--angle-scales: only REGION shadows have an angle to scale (add --shadow-softness REGION)")
+    elif options.shadow_softness == ["HARD"]:
+        raise OptionError("--angle-scales: only REGION and SPREAD shadows have an angle to scale "
+                          "(add --shadow-softness REGION or SPREAD)")
+    options.engines = [e for e in ENGINES if e in options.engines]
+    options.reflections = [r for r in REFLECTIONS if r in options.reflections]
+    options.horizon_split = [HORIZON_SPLITS[h] for h in HORIZON_SPLITS if h in options.horizon_split]
     options.angle_scales = sorted(set(options.angle_scales), reverse=True)
     options.world_samples = sorted(set(options.world_samples))
     options.out = os.path.abspath(options.out)
@@ -198,8 +235,8 @@ def check_options(options, default_probe_folder):
 
 
 def lamp_shadows(options):
-    """The (shadow_softness, angle_scale) of each row of lamp renders: HARD has no scale, REGION one per
-    --angle-scales, widest first."""
+    """The (shadow_softness, angle_scale) of each row of lamp renders: HARD has no scale, REGION and SPREAD
+    one per --angle-scales, widest first."""
     shadows = []
     for softness in options.shadow_softness:
         shadows += [(softness, None)] if softness == "HARD" else [(softness, scale) for scale in options.angle_scales]
@@ -207,8 +244,8 @@ def lamp_shadows(options):
 
 
 def shadow_label(softness, scale):
-    """"hard" or "region ×0.5", as the page, the plots and the progress lines name a row's shadows."""
-    return "hard" if softness == "HARD" else f"region ×{scale:g}"
+    """"hard", "region ×0.5" or "spread ×1", as the page, the plots and the progress lines name a row's shadows."""
+    return "hard" if softness == "HARD" else f"{softness.lower()} ×{scale:g}"
 
 
 def check_writable_folder(folder):

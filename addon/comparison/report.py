@@ -11,12 +11,13 @@ import os
 
 from ..core.light_list import write_bytes_atomically
 from .imaging import ERROR_DECADES, VIRIDIS
-from .options import LAMP_METHODS, SHADOW_SOFTNESS, shadow_label
+from .options import ENGINES, LAMP_METHODS, REFLECTIONS, SHADOW_SOFTNESS, shadow_label
 
 PAGE = "index.html"
 SPLIT_NAMES = {"median-cut": "Median-cut", "variance": "Variance-cut"}
-WORLD_COLOR = "#1f77b4"
-LAMP_COLORS = ("#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f")
+ENGINE_NAMES = {"CYCLES": "Cycles", "EEVEE": "EEVEE"}
+WORLD_COLORS = {"CYCLES": "#1f77b4", "EEVEE": "#17becf"}
+LAMP_COLORS = ("#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#7f7f7f", "#aec7e8")
 
 STYLE = """
 body { font: 14px/1.4 system-ui, sans-serif; margin: 1.5em; color: #222; max-width: 110em; }
@@ -26,7 +27,7 @@ th, td { border: 1px solid #ddd; padding: 0.25em 0.5em; text-align: right; verti
 th { background: #f4f4f4; } td.text, th.text { text-align: left; } table.results td:first-child { white-space: nowrap; }
 table.grid { width: 100%; table-layout: fixed; } table.grid td { text-align: center; }
 table.grid img { width: 100%; display: block; }
-table.grid th.text { width: 9em; } figure { margin: 0; } figcaption { font-size: 0.85em; color: #555; }
+table.grid th.text { width: 9em; } table.grid th.group { text-align: left; background: #e8eef6; } figure { margin: 0; } figcaption { font-size: 0.85em; color: #555; }
 .overlays { display: flex; flex-wrap: wrap; gap: 0.75em; } .overlays figure { width: 24%; min-width: 14em; }
 .overlays img { width: 100%; image-rendering: pixelated; }
 .failed { color: #b00; font-weight: bold; } .plots { display: flex; flex-wrap: wrap; gap: 1.5em; }
@@ -50,15 +51,21 @@ def page(document):
         "<title>Median Cut Lights: world HDRI against lamp constellations</title>",
         f"<style>{STYLE}</style></head><body>",
         "<h1>World HDRI against median-cut lamp constellations</h1>",
-        f'<p class="note">Scene {esc(os.path.basename(document["scene"]))}, {esc(settings["engine"])} on the CPU, '
+        f'<p class="note">Scene {esc(os.path.basename(document["scene"]))}'
+        f"{', every material a grey diffuse one' if settings.get('materials') == 'diffuse' else ''}, rendered "
+        f"with {esc(' and '.join(ENGINE_NAMES[e] for e in settings.get('engines', ['CYCLES'])))}, "
         f"{width}&times;{height} pixels, probe rotation {esc(rotation)}&deg;, "
         f"Blender {esc(settings['blender'])}, {settings['cpu_count']} CPU threads ({esc(settings['machine'])}); "
         f"page written {datetime.datetime.now().strftime('%Y-%m-%d %H:%M')}. Every render uses seed 0, no "
-        "denoising and no adaptive sampling. Errors are measured against each probe's reference, a world-lit "
-        "render with many samples. <em>N</em> is the number of samples per pixel for the world HDRI and the "
-        "number of sun lamps for the lamp constellations. Lamp rows are named by how the probe was split "
-        "(median-cut or variance) and their shadows: <em>hard</em> suns have angle 0, <em>region &times;s</em> "
-        "suns are s times as wide as the part of the sky each stands for.</p>",
+        "denoising and no adaptive sampling (EEVEE has no seed: it is deterministic). Errors are measured "
+        "against each probe's reference, a world-lit Cycles render with many samples, whatever the engine of "
+        "the render. <em>N</em> is the number of samples per pixel for Cycles' world HDRI and the number of "
+        "sun lamps for the lamp constellations. Lamp rows are named by their engine, how the probe was split "
+        "(median-cut or variance, <em>horizon</em> where it was cut at the horizon first) and their shadows: "
+        "<em>hard</em> suns have angle 0, <em>region &times;s</em> suns are s times as wide as the part of the "
+        "sky each stands for, <em>spread &times;s</em> suns s times as wide as the cone its light is spread "
+        "over. Lamps light diffuse surfaces and reflections see the world HDRI (the add-on's World in "
+        "Reflections) unless the row says <em>lamps only</em>: then the world is seen by the camera alone.</p>",
     ]
     if failed:
         parts.append(f'<p class="failed">{len(failed)} render(s) failed: see the tables below.</p>')
@@ -77,10 +84,12 @@ def probe_section(probe, entries, colors):
     parts = [f'<h2 id="{esc(probe["label"])}">{esc(name)}</h2>',
              f'<p class="note">{esc(probe["path"])}{size}; all pictures of this probe share one exposure '
              f"(&times;{probe['exposure']:.4g}).</p>"]
-    for split, overlays in sorted(probe["overlays"].items(), key=lambda item: LAMP_METHODS.index(item[0])):
-        parts.append(f'<h3>{SPLIT_NAMES[split]} regions and lamp positions</h3><div class="overlays">')
+    for regions, overlays in sorted(probe["overlays"].items(), key=lambda item: regions_order(item[0])):
+        split, _, horizon = regions.partition("+")
+        parts.append(f'<h3>{SPLIT_NAMES[split]} regions{" cut at the horizon first" if horizon else ""} and lamp '
+                     'positions</h3><div class="overlays">')
         for count, path in sorted(overlays.items(), key=lambda item: int(item[0])):
-            parts.append(f'<figure><img src="{esc(path)}" alt="{esc(split)} regions for {count} lamps">'
+            parts.append(f'<figure><img src="{esc(path)}" alt="{esc(regions)} regions for {count} lamps">'
                          f"<figcaption>{count} regions; green crosses mark the lamps</figcaption></figure>")
         parts.append("</div>")
     if probe.get("overlay_error"):
@@ -92,6 +101,8 @@ def probe_section(probe, entries, colors):
                       f"{name}: error against N", x_ticks_at_data=True))
     parts.append(plot(series_of(entries, "seconds", colors), "render time (s)", "relative MSE",
                       f"{name}: error against render time"))
+    parts.append(plot(time_series(entries, colors), "N (samples per pixel or lamps)", "render time (s)",
+                      f"{name}: time per frame against N", x_ticks_at_data=True))
     parts.append(plot(irradiance_series(entries, colors), "N (lamps)", "irradiance error",
                       f"{name}: irradiance error against N", x_ticks_at_data=True))
     parts.append("</div>")
@@ -103,52 +114,89 @@ def n_of(entry):
 
 
 def row_of(entry):
-    """"reference", "world", or for lamps (split, shadow_softness, angle_scale): ("median-cut", "REGION", 0.5)."""
+    """("reference",), (engine, "world") or for lamps (engine, "lamps", split, horizon_split, shadow_softness,
+    angle_scale, reflections): ("EEVEE", "lamps", "median-cut", False, "REGION", 0.5, "world")."""
     if entry["method"] == "lamps":
-        return entry["split"], entry["shadow_softness"], entry["angle_scale"]
-    return entry["method"]
+        return (entry["engine"], "lamps", entry["split"], entry["horizon_split"], entry["shadow_softness"],
+                entry["angle_scale"], entry["reflections"])
+    if entry["method"] == "world":
+        return entry["engine"], "world"
+    return ("reference",)
 
 
 def row_order(row):
-    """The reference, the world, then the lamps by way of placing them, hard before region, widest first."""
-    if isinstance(row, str):
-        return (0, ("reference", "world").index(row))
-    split, softness, scale = row
-    return (1, LAMP_METHODS.index(split), SHADOW_SOFTNESS.index(softness), -(scale or 0.0))
+    """The reference; then per engine its world HDRI, then its lamps by way of placing them, without the
+    horizon split first, hard before region before spread, widest first, world reflections first."""
+    if row == ("reference",):
+        return (0,)
+    if row[1] == "world":
+        return (1, ENGINES.index(row[0]), 0)
+    engine, _, split, horizon, softness, scale, reflections = row
+    return (1, ENGINES.index(engine), 1, LAMP_METHODS.index(split), bool(horizon), SHADOW_SOFTNESS.index(softness),
+            -(scale or 0.0), REFLECTIONS.index(reflections))
 
 
 def rows_of(entries):
     return sorted({row_of(e) for e in entries}, key=row_order)
 
 
+def regions_key(entry):
+    """The lamps' regions of a lamp entry, shared by its engine, shadow and reflection rows:
+    "median-cut", or "median-cut+horizon" where the probe was cut at the horizon first."""
+    return entry["split"] + ("+horizon" if entry["horizon_split"] else "")
+
+
+def regions_order(key):
+    split, _, horizon = key.partition("+")
+    return LAMP_METHODS.index(split), bool(horizon)
+
+
 def row_name(row):
-    """"world HDRI", "median-cut, hard", "variance, region ×0.5"."""
-    if isinstance(row, str):
-        return {"reference": "reference", "world": "world HDRI"}[row]
-    split, softness, scale = row
-    return f"{split}, {shadow_label(softness, scale)}"
+    """"reference", "Cycles world HDRI", "EEVEE median-cut, hard", "Cycles variance, horizon, region ×0.5,
+    lamps only"."""
+    if row == ("reference",):
+        return "reference"
+    if row[1] == "world":
+        return f"{ENGINE_NAMES[row[0]]} world HDRI"
+    engine, _, split, horizon, softness, scale, reflections = row
+    return (f"{ENGINE_NAMES[engine]} {split}{', horizon' if horizon else ''}, {shadow_label(softness, scale)}"
+            + (", lamps only" if reflections == "lamps" else ""))
 
 
 def row_colors(entries):
-    """{row: colour}, one colour per lamp row across the whole page, so that every probe's plots agree."""
-    lamp_rows = [row for row in rows_of(entries) if not isinstance(row, str)]
-    return {"world": WORLD_COLOR, **{row: LAMP_COLORS[i % len(LAMP_COLORS)] for i, row in enumerate(lamp_rows)}}
+    """{row: colour}, one colour per row across the whole page, so that every probe's plots agree."""
+    rows = rows_of(entries)
+    colors = {row: WORLD_COLORS[row[0]] for row in rows if row[1:] == ("world",)}
+    lamp_rows = [row for row in rows if len(row) > 2]
+    return {**colors, **{row: LAMP_COLORS[i % len(LAMP_COLORS)] for i, row in enumerate(lamp_rows)}}
+
+
+def engine_groups(entries):
+    """[(engine, its rows)] in page order, the reference left out."""
+    rows = [row for row in rows_of(entries) if row != ("reference",)]
+    return [(engine, [row for row in rows if row[0] == engine]) for engine in ENGINES
+            if any(row[0] == engine for row in rows)]
 
 
 def image_grid(entries):
     columns = sorted({n_of(e) for e in entries if e["method"] != "reference"})
     header = "".join(f"<th>N = {n}</th>" for n in columns)
+    span = max(len(columns), 1) + 1
     rows = ["<h3>Renders and their error against the reference</h3>",
             f'<table class="grid"><tr><th class="text">method</th>{header}</tr>']
     for entry in (e for e in entries if e["method"] == "reference"):
-        rows.append(f'<tr><th class="text">reference<br>{entry["samples"]} spp</th>'
-                    f'<td colspan="{max(len(columns), 1)}" style="text-align:left">'
+        rows.append(f'<tr><th class="text">reference<br>Cycles, {entry["samples"]} spp</th>'
+                    f'<td colspan="{span - 1}" style="text-align:left">'
                     f'<div style="width:45%">{cell(entry)}</div></td></tr>')
-    for row in (row for row in rows_of(entries) if row != "reference"):
-        by_n = {n_of(e): e for e in entries if row_of(e) == row}
-        label = esc(row_name(row)) + ("" if row == "world" else f"<br>{next(iter(by_n.values()))['samples']} spp")
-        cells = "".join(f"<td>{cell(by_n[n]) if n in by_n else ''}</td>" for n in columns)
-        rows.append(f'<tr><th class="text">{label}</th>{cells}</tr>')
+    for engine, engine_rows in engine_groups(entries):
+        rows.append(f'<tr><th class="text group" colspan="{span}">{ENGINE_NAMES[engine]}</th></tr>')
+        for row in engine_rows:
+            by_n = {n_of(e): e for e in entries if row_of(e) == row}
+            samples = next(iter(by_n.values()))["samples"]
+            label = esc(row_name(row)) + ("" if row[1:] == ("world",) and engine == "CYCLES"
+                                          else f"<br>{samples} {'spp' if engine == 'CYCLES' else 'samples'}")
+            cells = "".join(f"<td>{cell(by_n[n]) if n in by_n else ''}</td>" for n in columns)
+            rows.append(f'<tr><th class="text">{label}</th>{cells}</tr>')
     rows.append("</table>")
     return rows
 
@@ -156,10 +204,13 @@ def image_grid(entries):
 def cell(entry):
     if entry["error"]:
         return f'<span class="failed">failed: {esc(entry["error"])}</span>'
-    what = ""
+    what = f"{ENGINE_NAMES[entry['engine']]}, "
     if entry["method"] == "lamps":
-        what = f"{entry['count']} {entry['split']} lamps, {shadow_label(entry['shadow_softness'], entry['angle_scale'])}, "
-    caption = f"{what}{entry['samples']} spp, {entry['render_seconds']:.1f} s"
+        what += (f"{entry['count']} {entry['split']}{' horizon-split' if entry['horizon_split'] else ''} lamps, "
+                 f"{shadow_label(entry['shadow_softness'], entry['angle_scale'])}, "
+                 + ("lamps only, " if entry["reflections"] == "lamps" else ""))
+    caption = f"{what}{entry['samples']} {'spp' if entry['engine'] == 'CYCLES' else 'samples'}, " \
+              f"{entry['render_seconds']:.1f} s"
     if entry["rel_mse"] is not None:
         caption += f", relMSE {entry['rel_mse']:.3g}"
     parts = [f'<figure><img src="{esc(entry["image"])}" alt="{esc(caption)}">']
@@ -179,7 +230,7 @@ def results_table(entries):
     rows = ["<h3>Times and errors</h3>",
             '<table class="results"><tr><th class="text">method</th>'
             + "".join(f"<th>{h}</th>" for h in headers) + '<th class="text">status</th></tr>']
-    for e in entries:
+    for e in sorted(entries, key=lambda e: (row_order(row_of(e)), n_of(e))):
         values = [n_of(e) if e["method"] != "reference" else "&ndash;", e["samples"],
                   number(e["render_seconds"], ".2f"), number(e["setup_seconds"], ".3f"), number(e["rmse"], ".4g"),
                   number(e["rel_mse"], ".4g"), number(e["rel_mse_trimmed"], ".4g")]
@@ -201,7 +252,7 @@ def series_of(entries, x_axis, colors):
     """[(name, colour, dashed, [(x, y), ...])] of relative MSE, whole (solid) and trimmed (dashed),
     against N or against render time, in order of N; ``colors`` as from row_colors."""
     series = []
-    for row in (row for row in rows_of(entries) if row != "reference"):
+    for row in (row for row in rows_of(entries) if row != ("reference",)):
         measured = sorted((e for e in entries if row_of(e) == row and e["rel_mse"] is not None), key=n_of)
         for metric, suffix, dashed in (("rel_mse", "", False), ("rel_mse_trimmed", ", 99.9 %", True)):
             points = [(n_of(e) if x_axis == "n" else e["render_seconds"], e[metric]) for e in measured]
@@ -210,19 +261,32 @@ def series_of(entries, x_axis, colors):
     return series
 
 
+def time_series(entries, colors):
+    """[(name, colour, dashed, points)] of render seconds against N, one line per row."""
+    series = []
+    for row in (row for row in rows_of(entries) if row != ("reference",)):
+        timed = sorted((e for e in entries if row_of(e) == row and e["render_seconds"]), key=n_of)
+        if timed:
+            series.append((row_name(row), colors[row], False, [(n_of(e), e["render_seconds"]) for e in timed]))
+    return series
+
+
 def irradiance_series(entries, colors):
     """Irradiance error RMS (solid) and max (dashed) against N, one pair per way of placing the lamps
     (its shadow rows share the lamps, so their irradiance too), coloured as the split's first row."""
     series = []
-    for split in LAMP_METHODS:
-        rows = [row for row in rows_of(entries) if not isinstance(row, str) and row[0] == split]
+    lamp_entries = [e for e in entries if e["method"] == "lamps"]
+    for key in sorted({regions_key(e) for e in lamp_entries}, key=regions_order):
+        rows = [row for row in rows_of(lamp_entries) if any(regions_key(e) == key and row_of(e) == row
+                                                             for e in lamp_entries)]
         by_n = {}
-        for e in (e for row in rows for e in entries if row_of(e) == row and e["irradiance_error"] is not None):
+        for e in (e for e in lamp_entries if regions_key(e) == key and e["irradiance_error"] is not None):
             by_n.setdefault(e["count"], e["irradiance_error"])
+        name = key.replace("+horizon", ", horizon")
         for metric, suffix, dashed in (("rms", " RMS", False), ("max", " max", True)):
             points = [(n, by_n[n][metric]) for n in sorted(by_n)]
             if points:
-                series.append((split + suffix, colors[rows[0]], dashed, points))
+                series.append((name + suffix, colors[rows[0]], dashed, points))
     return series
 
 

@@ -25,13 +25,16 @@ from ..core.probe import ProbeError, prepare_radiance
 from ..core.probe_file import file_sha256, read_exr, read_probe_pixels
 from . import imaging, report, scene as blender_scene
 from .metrics import error_metrics
-from .options import DEFAULT_SCENE, lamp_shadows, shadow_label
+from .options import DEFAULT_SCENE, DIFFUSE_ALBEDO, lamp_shadows, shadow_label
 
 RESULTS = "results.json"
 REFERENCE_SEED = 1
 LIGHT_FIELDS = {field.name for field in fields(Light)}
-RENDER_SETTINGS = ("scene", "engine", "resolution", "rotation", "world_in_reflections")
-IDENTITY = ("probe", "method", "split", "shadow_softness", "angle_scale", "count", "samples")  # one render's key
+RENDER_SETTINGS = ("scene", "resolution", "rotation", "materials")
+SETTING_DEFAULTS = {"materials": "scene"}  # for a results.json from before the setting existed
+IDENTITY = ("probe", "engine", "method", "split", "horizon_split", "shadow_softness", "angle_scale", "reflections",
+            "count", "samples")  # one render's key
+ENGINE_NAMES = {"CYCLES": "Cycles", "EEVEE": "EEVEE"}
 
 
 class OutFolderError(Exception):
@@ -42,12 +45,15 @@ class OutFolderError(Exception):
 @dataclass(frozen=True)
 class Variant:
     probe: str
+    engine: str  # "CYCLES" or "EEVEE"; the reference is always Cycles
     method: str  # "reference", "world" or "lamps"
     count: Optional[int]  # lamps only
-    samples: int
+    samples: int  # Cycles path samples, EEVEE render samples
     split: Optional[str] = None  # lamps only: "median-cut" or "variance"
-    shadow_softness: Optional[str] = None  # lamps only: "HARD" or "REGION"
-    angle_scale: Optional[float] = None  # REGION lamps only: the factor on each sun's region-size angle
+    horizon_split: Optional[bool] = None  # lamps only: whether the probe was cut at the horizon first
+    shadow_softness: Optional[str] = None  # lamps only: "HARD", "REGION" or "SPREAD"
+    angle_scale: Optional[float] = None  # REGION and SPREAD lamps only: the factor on each sun's angle
+    reflections: Optional[str] = None  # lamps only: "world" (World in Reflections) or "lamps" (lamps only)
 
     @property
     def seed(self):
@@ -61,8 +67,10 @@ class Variant:
     def describe(self):
         what = self.method
         if self.method == "lamps":
-            what = f"{self.count} {self.split} lamps, {shadow_label(self.shadow_softness, self.angle_scale)}"
-        return f"{os.path.basename(self.probe)} {what}, {self.samples} spp"
+            what = (f"{self.count} {self.split}{' horizon-split' if self.horizon_split else ''} lamps, "
+                    f"{shadow_label(self.shadow_softness, self.angle_scale)}"
+                    + (", lamps only" if self.reflections == "lamps" else ""))
+        return f"{os.path.basename(self.probe)} {ENGINE_NAMES[self.engine]} {what}, {self.samples} spp"
 
 
 def entry_key(entry):
@@ -74,11 +82,15 @@ def plan(options):
     """Every render the options ask for, each probe's reference first (the others are measured against it)."""
     variants = []
     for probe in options.hdri:
-        variants.append(Variant(probe, "reference", None, options.reference_samples))
-        variants += [Variant(probe, "world", None, samples) for samples in options.world_samples]
-        variants += [Variant(probe, "lamps", count, options.samples, split, softness, scale)
-                     for split in options.lamp_methods for softness, scale in lamp_shadows(options)
-                     for count in options.counts]
+        variants.append(Variant(probe, "CYCLES", "reference", None, options.reference_samples))
+        for engine in options.engines:
+            world_samples = options.world_samples if engine == "CYCLES" else [options.samples]
+            variants += [Variant(probe, engine, "world", None, samples) for samples in world_samples]
+            variants += [Variant(probe, engine, "lamps", count, options.samples, split, horizon, softness, scale,
+                                 reflections)
+                         for split in options.lamp_methods for horizon in options.horizon_split
+                         for softness, scale in lamp_shadows(options) for reflections in options.reflections
+                         for count in options.counts]
     return variants
 
 
@@ -92,9 +104,12 @@ def probe_label(probe):
 def output_stem(variant):
     name = variant.method
     if variant.method == "lamps":
-        shadows = "hard" if variant.shadow_softness == "HARD" else f"region-x{variant.angle_scale:g}"
-        name = f"{variant.method}-{variant.split}-{shadows}-n{variant.count:03d}"
-    return os.path.join("renders", probe_label(variant.probe), f"{name}-s{variant.samples:04d}")
+        shadows = ("hard" if variant.shadow_softness == "HARD"
+                   else f"{variant.shadow_softness.lower()}-x{variant.angle_scale:g}")
+        name = (f"{variant.method}-{variant.split}{'-horizon' if variant.horizon_split else ''}-{shadows}"
+                f"{'-lamps-only' if variant.reflections == 'lamps' else ''}-n{variant.count:03d}")
+    return os.path.join("renders", probe_label(variant.probe),
+                        f"{variant.engine.lower()}-{name}-s{variant.samples:04d}")
 
 
 class Ledger:
@@ -116,7 +131,8 @@ class Ledger:
         except (OSError, ValueError) as error:
             raise OutFolderError(f"cannot read {self.path} ({error}); pass --force to start afresh") from None
         theirs = previous.get("settings", {})
-        differing = [name for name in RENDER_SETTINGS if theirs.get(name) != self.settings[name]]
+        differing = [name for name in RENDER_SETTINGS
+                     if theirs.get(name, SETTING_DEFAULTS.get(name)) != self.settings[name]]
         if differing:
             shown = "; ".join(f"{name} {theirs.get(name)} here, {self.settings[name]} asked" for name in differing)
             raise OutFolderError(f"{self.path} holds renders made with other settings ({shown}); "
@@ -145,43 +161,48 @@ class Ledger:
 
 def upgraded(entry, settings):
     """An entry of an older results.json with the fields of a variant's identity added: lamps were all
-    median-cut before --lamp-methods, and all had the run's one --shadow-softness (angle scale 1) before
-    shadows were variants."""
+    median-cut before --lamp-methods, all had the run's one --shadow-softness (angle scale 1) before
+    shadows were variants, and every render was the run's one --engine, without a horizon split, with
+    the run's --world-in-reflections, before those were variants."""
     lamps = entry["method"] == "lamps"
     softness = settings.get("shadow_softness", "HARD")
-    defaults = {"split": "median-cut" if lamps else None, "shadow_softness": softness if lamps else None,
-                "angle_scale": 1.0 if lamps and softness == "REGION" else None}
+    reflections = "world" if settings.get("world_in_reflections") else "lamps"
+    defaults = {"engine": settings.get("engine", "CYCLES"), "split": "median-cut" if lamps else None,
+                "horizon_split": False if lamps else None, "shadow_softness": softness if lamps else None,
+                "angle_scale": 1.0 if lamps and softness == "REGION" else None,
+                "reflections": reflections if lamps else None, "engine_settings": None}
     return {**defaults, **entry}
 
 
 class Progress:
     """One line per render with an estimate of the time left.
 
-    The estimate fits seconds = a + b * samples to this run's renders (fixed scene
-    overhead plus sampling), which stays honest when a 1024-spp reference is followed by
-    4-spp renders.
+    The estimate fits seconds = a + b * samples to this run's renders of each engine (fixed
+    scene overhead plus sampling), which stays honest when a 1024-spp reference is followed by
+    4-spp renders; an engine with no finished render yet is estimated from the others.
     """
 
     def __init__(self, variants, stream=sys.stderr):
         self.variants = variants
         self.stream = stream
-        self.finished = []  # (samples, seconds)
+        self.finished = {}  # engine: [(samples, seconds)]
         self.start = time.perf_counter()
 
-    def estimate(self, samples):
-        n = len(self.finished)
-        mean_s = sum(s for s, _ in self.finished) / n
-        mean_t = sum(t for _, t in self.finished) / n
-        spread = sum((s - mean_s) ** 2 for s, _ in self.finished)
-        slope = sum((s - mean_s) * (t - mean_t) for s, t in self.finished) / spread if spread else 0.0
+    def estimate(self, variant):
+        finished = self.finished.get(variant.engine) or [p for ps in self.finished.values() for p in ps]
+        n = len(finished)
+        mean_s = sum(s for s, _ in finished) / n
+        mean_t = sum(t for _, t in finished) / n
+        spread = sum((s - mean_s) ** 2 for s, _ in finished)
+        slope = sum((s - mean_s) * (t - mean_t) for s, t in finished) / spread if spread else 0.0
         if spread == 0 or slope <= 0:
-            return mean_t * samples / mean_s
+            return mean_t * variant.samples / mean_s
         overhead = max(mean_t - slope * mean_s, 0.0)
-        return overhead + slope * samples
+        return overhead + slope * variant.samples
 
     def report(self, index, variant, seconds, failure):
-        self.finished.append((variant.samples, seconds))
-        left = sum(self.estimate(v.samples) for v in self.variants[index + 1:])
+        self.finished.setdefault(variant.engine, []).append((variant.samples, seconds))
+        left = sum(self.estimate(v) for v in self.variants[index + 1:])
         outcome = f"FAILED: {failure}" if failure else f"{seconds:.1f} s"
         print(f"[{index + 1}/{len(self.variants)}] {variant.describe()}: {outcome}"
               f" (elapsed {clock(time.perf_counter() - self.start)}, about {clock(left)} left)",
@@ -197,24 +218,30 @@ def render_variant(variant, options, out):
     """Render one variant from a fresh load of the scene; its results.json entry (without metrics)."""
     scene = blender_scene.open_scene(options.scene)
     blender_scene.set_probe(scene, variant.probe, options.rotation)
-    blender_scene.configure_render(scene, options.engine, variant.samples, options.resolution_percent,
+    if options.materials == "diffuse":
+        blender_scene.make_materials_diffuse(scene, DIFFUSE_ALBEDO)
+    blender_scene.configure_render(scene, variant.engine, variant.samples, options.resolution_percent,
                                    variant.seed)
     stem = output_stem(variant)
     entry = {"seed": variant.seed, "error": None}
     if variant.method == "lamps":
-        seconds, document = blender_scene.add_lamps(scene, variant.count, variant.split, variant.shadow_softness,
-                                                    variant.angle_scale, options.world_in_reflections)
+        seconds, document = blender_scene.add_lamps(scene, variant.count, variant.split, variant.horizon_split,
+                                                    variant.shadow_softness, variant.angle_scale,
+                                                    keep_glossy=variant.reflections == "world")
         entry.update(setup_seconds=round(seconds, 3), lights=stem + ".json")
         write_json_atomically(os.path.join(out, entry["lights"]), document)
+    entry["engine_settings"] = blender_scene.engine_settings(scene)
     seconds = blender_scene.render_exr(scene, os.path.join(out, stem + ".exr"))
     entry.update(render_seconds=round(seconds, 3), exr=stem + ".exr")
     return entry
 
 
 def new_entry(variant, resolution):
-    return {"probe": variant.probe, "method": variant.method, "split": variant.split,
-            "shadow_softness": variant.shadow_softness, "angle_scale": variant.angle_scale, "count": variant.count,
-            "samples": variant.samples, "seed": variant.seed, "resolution": resolution, "render_seconds": None,
+    return {"probe": variant.probe, "engine": variant.engine, "method": variant.method, "split": variant.split,
+            "horizon_split": variant.horizon_split, "shadow_softness": variant.shadow_softness,
+            "angle_scale": variant.angle_scale, "reflections": variant.reflections, "count": variant.count,
+            "samples": variant.samples, "seed": variant.seed, "resolution": resolution, "engine_settings": None,
+            "render_seconds": None,
             "setup_seconds": None, "lights": None, "image": None, "exr": None, "error_image": None,
             "rmse": None, "rel_mse": None, "rel_mse_trimmed": None, "mean_bias": None, "flip": None,
             "irradiance_error": None, "error": None}
@@ -225,11 +252,11 @@ def run(options, stream=sys.stderr):
     if options.scene is None:
         options.scene = bpy.data.filepath or DEFAULT_SCENE
     scene = blender_scene.open_scene(options.scene)
-    blender_scene.configure_render(scene, options.engine, options.reference_samples, options.resolution_percent)
+    blender_scene.configure_render(scene, "CYCLES", options.reference_samples, options.resolution_percent)
     resolution = blender_scene.render_resolution(scene)
-    settings = {"scene": options.scene, "engine": options.engine, "resolution": resolution,
+    settings = {"scene": options.scene, "engines": options.engines, "resolution": resolution,
                 "resolution_percent": options.resolution_percent, "rotation": list(options.rotation),
-                "world_in_reflections": options.world_in_reflections,
+                "materials": options.materials,
                 "blender": bpy.app.version_string, "cpu_count": os.cpu_count(),
                 "machine": f"{platform.system()} {platform.machine()} {platform.processor()}".strip()}
     ledger = Ledger(options.out, settings, options.hdri)
@@ -238,7 +265,8 @@ def run(options, stream=sys.stderr):
     wanted = plan(options)
     todo = [v for v in wanted if options.force or not ledger.done(v, options.out)]
     print(f"{len(todo)} of {len(wanted)} renders to make at {resolution[0]}x{resolution[1]} with "
-          f"{options.engine} ({len(wanted) - len(todo)} already in {ledger.path})", file=stream, flush=True)
+          f"{' and '.join(ENGINE_NAMES[e] for e in options.engines)} ({len(wanted) - len(todo)} already in "
+          f"{ledger.path})", file=stream, flush=True)
     progress = Progress(todo, stream)
     for index, variant in enumerate(todo):
         entry = new_entry(variant, resolution)
@@ -265,7 +293,7 @@ def run(options, stream=sys.stderr):
 def print_summary(renders, stream):
     """The headline numbers as a plain table: time and error of every measured render."""
     flip = any(e.get("flip") is not None for e in renders)
-    print(f"{'probe':<16} {'method':<24} {'N':>4} {'seconds':>8} {'relMSE':>9} {'99.9 %':>9}"
+    print(f"{'probe':<16} {'method':<40} {'N':>4} {'seconds':>8} {'relMSE':>9} {'99.9 %':>9}"
           + (f" {'FLIP':>6}" if flip else "") + f" {'irr RMS':>8}  bias R/G/B", file=stream)
     for e in renders:
         if e["rel_mse"] is None:
@@ -273,7 +301,7 @@ def print_summary(renders, stream):
         n = e["count"] if e["method"] == "lamps" else e["samples"]
         bias = "/".join(f"{b:+.1%}" for b in e["mean_bias"])
         irradiance = e["irradiance_error"]
-        print(f"{os.path.basename(e['probe'])[:16]:<16} {report.row_name(report.row_of(e)):<24} {n:>4} "
+        print(f"{os.path.basename(e['probe'])[:16]:<16} {report.row_name(report.row_of(e)):<40} {n:>4} "
               f"{e['render_seconds']:>8.1f} {e['rel_mse']:>9.3g} {e['rel_mse_trimmed']:>9.3g}"
               + (f" {'-' if e['flip'] is None else format(e['flip'], '.3f'):>6}" if flip else "")
               + f" {'-' if irradiance is None else format(irradiance['rms'], '.2%'):>8}  {bias}", file=stream)
@@ -325,7 +353,7 @@ def finish_probe(probe, entries, out, stream):
     for entry in entries:
         if entry_key(entry) in documents:
             entry["irradiance_error"] = documents[entry_key(entry)].get("irradiance_error")
-    # overlays: {split: {count: png}}
+    # overlays: {"median-cut" or "median-cut+horizon": {count: png}}
     summary = {"path": probe, "label": probe_label(probe), "exposure": exposure, "overlays": {},
                "reference": reference_entry["image"] if reference_entry else None}
     try:
@@ -336,10 +364,11 @@ def finish_probe(probe, entries, out, stream):
         return summary
     summary.update(width=radiance.shape[1], height=radiance.shape[0], sha256=file_sha256(probe))
     for entry in (e for e in entries if entry_key(e) in documents):
-        overlays = summary["overlays"].setdefault(entry["split"], {})
-        if str(entry["count"]) in overlays:  # another shadow row of the same lamps
+        regions = report.regions_key(entry)
+        overlays = summary["overlays"].setdefault(regions, {})
+        if str(entry["count"]) in overlays:  # another engine, shadow or reflection row of the same lamps
             continue
-        path = os.path.join("probes", f"{probe_label(probe)}-{entry['split']}-n{entry['count']:03d}.png")
+        path = os.path.join("probes", f"{probe_label(probe)}-{regions}-n{entry['count']:03d}.png")
         os.makedirs(os.path.join(out, "probes"), exist_ok=True)
         light_set = light_set_from_document(documents[entry_key(entry)])
         write_png(os.path.join(out, path), overlay_png_pixels(radiance, light_set))
@@ -349,8 +378,10 @@ def finish_probe(probe, entries, out, stream):
 
 def light_set_from_document(document):
     """The LightSet a light-list document was written from: the lamps exactly as the operator placed them."""
-    lights = [Light(**{name: tuple(value) if isinstance(value, list) else value for name, value in light.items()
-                       if name in LIGHT_FIELDS}) for light in document["lights"]]
+    lights = [Light(**{"spread_angle": 0.0,  # not in light lists from before sun angles had rules
+                       **{name: tuple(value) if isinstance(value, list) else value for name, value in light.items()
+                          if name in LIGHT_FIELDS}}) for light in document["lights"]]
     return LightSet(lights=lights, width=document["source"]["width"], height=document["source"]["height"],
                     method=document["method"], strength_scale=document["strength_scale"],
-                    rotation_euler_deg=tuple(document["rotation_euler_deg"]))
+                    rotation_euler_deg=tuple(document["rotation_euler_deg"]),
+                    horizon_split=document.get("horizon_split", False))

@@ -62,10 +62,20 @@ def set_probe(scene, probe_path, rotation_deg):
     mapping.inputs["Rotation"].default_value = [math.radians(angle) for angle in rotation_deg]
 
 
+def eevee_engine_id():
+    """EEVEE's engine id in this Blender: BLENDER_EEVEE_NEXT in 4.2-4.x, BLENDER_EEVEE again from 5.0."""
+    ids = [item.identifier for item in bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items]
+    return next(engine for engine in ("BLENDER_EEVEE_NEXT", "BLENDER_EEVEE") if engine in ids)
+
+
 def configure_render(scene, engine, samples, resolution_percent, seed=0):
-    """Repeatable settings: fixed seed, no denoising, no adaptive sampling, float EXR output."""
-    scene.render.engine = engine
+    """Repeatable settings: fixed seed, no denoising, no adaptive sampling, float EXR output.
+
+    ``engine`` is "CYCLES" or "EEVEE"; ``samples`` are Cycles path samples or EEVEE render samples
+    (EEVEE is deterministic: it has no seed)."""
+    scene.render.engine = eevee_engine_id() if engine == "EEVEE" else engine
     scene.render.resolution_percentage = resolution_percent
+    scene.eevee.taa_render_samples = samples
     cycles = scene.cycles
     cycles.device = "CPU"
     cycles.samples = samples
@@ -88,21 +98,56 @@ def render_resolution(scene):
     return [int(scene.render.resolution_x * percent), int(scene.render.resolution_y * percent)]
 
 
+def engine_settings(scene):
+    """What decides a render's cost and look beyond its samples, for results.json: the engine's own
+    settings and the lamps' shadow settings as the add-on left them."""
+    lamps = [obj.data for obj in scene.objects if obj.type == "LIGHT"]
+    if scene.render.engine == "CYCLES":
+        return {"engine_id": "CYCLES", "samples": scene.cycles.samples, "use_light_tree": scene.cycles.use_light_tree,
+                "max_bounces": scene.cycles.max_bounces}
+    eevee, world = scene.eevee, scene.world
+    return {"engine_id": scene.render.engine, "samples": eevee.taa_render_samples,
+            "shadow_pool_size": eevee.shadow_pool_size, "shadow_resolution_scale": eevee.shadow_resolution_scale,
+            "sun_threshold": world.sun_threshold if world else None,
+            "use_sun_shadow": world.use_sun_shadow if world else None,
+            "shadowed_lamps": sum(1 for lamp in lamps if lamp.use_shadow), "lamps": len(lamps),
+            "shadow_maximum_resolution": sorted({round(lamp.shadow_maximum_resolution, 6) for lamp in lamps})}
+
+
+def make_materials_diffuse(scene, albedo):
+    """Give every object of the scene one grey Lambertian material of ``albedo`` (the --materials
+    diffuse override: the median cut is made for diffuse lighting, so this judges the lamps' placement
+    apart from reflections)."""
+    material = bpy.data.materials.new("Median Cut Lights diffuse override")
+    if bpy.app.version < (5, 0, 0):
+        material.use_nodes = True
+    nodes = material.node_tree.nodes
+    nodes.clear()
+    diffuse = nodes.new("ShaderNodeBsdfDiffuse")
+    diffuse.inputs["Color"].default_value = (albedo, albedo, albedo, 1.0)
+    output = nodes.new("ShaderNodeOutputMaterial")
+    material.node_tree.links.new(diffuse.outputs["BSDF"], output.inputs["Surface"])
+    for obj in scene.objects:
+        if obj.type == "MESH":
+            obj.data.materials.clear()
+            obj.data.materials.append(material)
+
+
 OPERATOR_METHODS = {"median-cut": "MEDIAN_CUT", "variance": "VARIANCE"}
 
 
-def add_lamps(scene, count, method, shadow_softness, angle_scale, keep_glossy):
+def add_lamps(scene, count, method, horizon_split, shadow_softness, angle_scale, keep_glossy):
     """Run the add-on's operator on the scene's world; (seconds it took, its light-list document).
 
     ``angle_scale`` is None for HARD shadows, which have no angle to scale."""
-    shadows = {"shadow_softness": shadow_softness} if angle_scale is None else \
-        {"shadow_softness": shadow_softness, "angle_scale": angle_scale}
+    options = {"count": count, "method": OPERATOR_METHODS[method], "horizon_split": horizon_split,
+               "shadow_softness": shadow_softness, "keep_glossy": keep_glossy}
+    if angle_scale is not None:
+        options["angle_scale"] = angle_scale
     start = time.perf_counter()
-    call = (f"median_cut_lights(count={count}, method={OPERATOR_METHODS[method]!r}, "
-            + ", ".join(f"{name}={value!r}" for name, value in shadows.items()) + ")")
+    call = "median_cut_lights(" + ", ".join(f"{name}={value!r}" for name, value in options.items()) + ")"
     try:
-        result = bpy.ops.world.median_cut_lights(count=count, method=OPERATOR_METHODS[method], keep_glossy=keep_glossy,
-                                                 **shadows)
+        result = bpy.ops.world.median_cut_lights(**options)
     except RuntimeError as error:  # the operator reported an error
         raise RenderFailure(f"{call}: {str(error).strip()}") from None
     seconds = time.perf_counter() - start

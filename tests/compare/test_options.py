@@ -30,18 +30,23 @@ def refused(capsys, argv):
 
 def test_good_options_are_normalised(probe, tmp_path):
     options = parse_options(["--hdri", probe, "--counts", "16", "4", "16", "--out", str(tmp_path / "a" / "b"),
-                             "--engine", "cycles", "--rotation", "0", "0", "90",
-                             "--lamp-methods", "variance", "median-cut"])
-    assert options.counts == [4, 16] and options.engine == "CYCLES" and options.rotation == [0, 0, 90]
-    assert options.lamp_methods == ["median-cut", "variance"]
+                             "--engines", "eevee", "cycles", "--rotation", "0", "0", "90",
+                             "--lamp-methods", "variance", "median-cut", "--horizon-split", "yes", "no",
+                             "--reflections", "lamps", "world"])
+    assert options.counts == [4, 16] and options.engines == ["CYCLES", "EEVEE"] and options.rotation == [0, 0, 90]
+    assert options.lamp_methods == ["median-cut", "variance"] and options.horizon_split == [True, False]
+    assert options.reflections == ["world", "lamps"] and options.materials == "scene"
     assert os.path.isdir(tmp_path / "a" / "b") and os.path.isabs(options.hdri[0])
     assert lamp_shadows(options) == [("HARD", None)]
+    defaults = parse_options(["--hdri", probe, "--out", str(tmp_path), "--engine", "eevee"])
+    assert defaults.engines == ["EEVEE"] and defaults.reflections == ["world"] and defaults.horizon_split == [False]
 
 
 def test_shadow_variants_are_hard_and_region_at_each_scale_widest_first(probe, tmp_path):
-    options = parse_options(["--hdri", probe, "--out", str(tmp_path), "--shadow-softness", "region", "HARD",
-                             "--angle-scales", "0.5", "1", "0.50", "2"])
-    assert lamp_shadows(options) == [("HARD", None), ("REGION", 2.0), ("REGION", 1.0), ("REGION", 0.5)]
+    options = parse_options(["--hdri", probe, "--out", str(tmp_path), "--shadow-softness", "spread", "region",
+                             "HARD", "--angle-scales", "0.5", "1", "0.50", "2"])
+    assert lamp_shadows(options) == [("HARD", None), ("REGION", 2.0), ("REGION", 1.0), ("REGION", 0.5),
+                                     ("SPREAD", 2.0), ("SPREAD", 1.0), ("SPREAD", 0.5)]
     options = parse_options(["--hdri", probe, "--out", str(tmp_path), "--shadow-softness", "REGION"])
     assert lamp_shadows(options) == [("REGION", 1.0)]
 
@@ -55,7 +60,11 @@ def test_default_probes_are_blenders_bundled_ones(tmp_path):
 
 @pytest.mark.parametrize("arguments, message", [
     (["--hdri", "/no/such.exr"], "--hdri: no such file: /no/such.exr"),
-    (["--engine", "EEVEE"], "unknown engine 'EEVEE' (supported: CYCLES)"),
+    (["--engine", "LuxCore"], "unknown engine 'LuxCore' (supported: CYCLES, EEVEE)"),
+    (["--engines", "CYCLES", "workbench"], "unknown engine 'workbench' (supported: CYCLES, EEVEE)"),
+    (["--materials", "glass"], "invalid choice: 'glass'"),
+    (["--reflections", "none"], "invalid choice: 'none'"),
+    (["--horizon-split", "maybe"], "invalid choice: 'maybe'"),
     (["--counts", "4", "0"], "0 is less than 1"),
     (["--counts", "four"], "'four' is not a whole number"),
     (["--samples", "-3"], "-3 is less than 1"),
@@ -68,8 +77,8 @@ def test_default_probes_are_blenders_bundled_ones(tmp_path):
     (["--shadow-softness", "REGION", "--angle-scales", "0"], "0 is not a positive number"),
     (["--shadow-softness", "REGION", "--angle-scales", "inf"], "inf is not a positive number"),
     (["--shadow-softness", "REGION", "--angle-scales", "half"], "'half' is not a number"),
-    (["--angle-scales", "0.5"], "--angle-scales: only REGION shadows have an angle to scale "
-                                "(add --shadow-softness REGION)"),
+    (["--angle-scales", "0.5"], "--angle-scales: only REGION and SPREAD shadows have an angle to scale "
+                                "(add --shadow-softness REGION or SPREAD)"),
 ])
 def test_bad_options_are_refused_in_one_line(capsys, probe, tmp_path, arguments, message):
     argv = ["--hdri", probe, "--out", str(tmp_path / "out")] + arguments
@@ -135,8 +144,8 @@ def test_inside_blender_the_options_follow_the_double_dash_and_the_open_file_is_
     with open(tmp_path / "out" / "results.json", encoding="utf-8") as stream:
         assert json.load(stream)["scene"] == SCENE
     refused = subprocess.run([sys.executable, "-c", BLENDER_LIKE.format(scene=SCENE, script=COMPARE,
-                                                                        arguments=["--engine", "EEVEE"])],
+                                                                        arguments=["--engine", "mental-ray"])],
                              capture_output=True, text=True, cwd=REPO, timeout=120)
     assert refused.returncode == 2
     assert refused.stderr.strip().splitlines()[-1] == \
-        "compare: error: argument --engine: unknown engine 'EEVEE' (supported: CYCLES)"
+        "compare: error: argument --engine: unknown engine 'mental-ray' (supported: CYCLES, EEVEE)"

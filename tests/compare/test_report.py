@@ -22,25 +22,38 @@ def test_plot_without_data_says_so():
     assert "No relative MSE" in plot([], "N", "relative MSE", "title")
 
 
-def lamp_entry(split, softness, scale, count, rms):
-    return {"method": "lamps", "split": split, "shadow_softness": softness, "angle_scale": scale, "count": count,
-            "samples": 16, "irradiance_error": {"rms": rms, "max": 2 * rms}}
+def lamp_entry(split, softness, scale, count, rms, engine="CYCLES", horizon=False, reflections="world"):
+    return {"engine": engine, "method": "lamps", "split": split, "horizon_split": horizon, "shadow_softness": softness,
+            "angle_scale": scale, "reflections": reflections, "count": count, "samples": 16,
+            "irradiance_error": {"rms": rms, "max": 2 * rms}}
 
 
-def test_rows_are_named_by_placement_and_shadows_and_ordered_hard_then_widest_region():
+def world_entry(engine, samples):
+    return {"engine": engine, "method": "world", "split": None, "horizon_split": None, "shadow_softness": None,
+            "angle_scale": None, "reflections": None, "count": None, "samples": samples}
+
+
+def test_rows_are_grouped_by_engine_and_ordered_by_placement_then_shadows():
     entries = [lamp_entry("variance", "HARD", None, 4, 0.1), lamp_entry("median-cut", "REGION", 0.5, 4, 0.2),
-               lamp_entry("median-cut", "REGION", 1.0, 4, 0.2), lamp_entry("median-cut", "HARD", None, 4, 0.2),
-               {"method": "world", "split": None, "shadow_softness": None, "angle_scale": None, "count": None,
-                "samples": 4}]
+               lamp_entry("median-cut", "SPREAD", 1.0, 4, 0.2), lamp_entry("median-cut", "HARD", None, 4, 0.2),
+               lamp_entry("median-cut", "HARD", None, 4, 0.2, reflections="lamps"),
+               lamp_entry("median-cut", "HARD", None, 4, 0.2, horizon=True),
+               lamp_entry("median-cut", "REGION", 1.0, 4, 0.2, engine="EEVEE"), world_entry("EEVEE", 16),
+               world_entry("CYCLES", 4)]
     assert [row_name(row) for row in rows_of(entries)] == [
-        "world HDRI", "median-cut, hard", "median-cut, region ×1", "median-cut, region ×0.5", "variance, hard"]
-    assert len(set(row_colors(entries).values())) == 5
+        "Cycles world HDRI", "Cycles median-cut, hard", "Cycles median-cut, hard, lamps only",
+        "Cycles median-cut, region ×0.5", "Cycles median-cut, spread ×1", "Cycles median-cut, horizon, hard",
+        "Cycles variance, hard", "EEVEE world HDRI", "EEVEE median-cut, region ×1"]
+    assert len(set(row_colors(entries).values())) == 9
 
 
 def test_the_irradiance_plot_has_one_rms_and_one_max_line_per_way_of_placing_the_lamps():
-    entries = [lamp_entry("median-cut", softness, scale, count, rms)
-               for softness, scale in (("HARD", None), ("REGION", 0.5)) for count, rms in ((4, 0.3), (16, 0.1))]
+    entries = [lamp_entry("median-cut", softness, scale, count, rms, engine)
+               for softness, scale in (("HARD", None), ("REGION", 0.5)) for count, rms in ((4, 0.3), (16, 0.1))
+               for engine in ("CYCLES", "EEVEE")]
+    entries.append(lamp_entry("median-cut", "HARD", None, 16, 0.02, horizon=True))
     entries.append(lamp_entry("variance", "HARD", None, 16, 0.05) | {"irradiance_error": None})  # an old light list
     series = irradiance_series(entries, row_colors(entries))
     assert [(name, dashed, points) for name, _, dashed, points in series] == [
-        ("median-cut RMS", False, [(4, 0.3), (16, 0.1)]), ("median-cut max", True, [(4, 0.6), (16, 0.2)])]
+        ("median-cut RMS", False, [(4, 0.3), (16, 0.1)]), ("median-cut max", True, [(4, 0.6), (16, 0.2)]),
+        ("median-cut, horizon RMS", False, [(16, 0.02)]), ("median-cut, horizon max", True, [(16, 0.04)])]

@@ -29,8 +29,8 @@ def load(out):
 
 
 def identity(entry):
-    return tuple(entry[name] for name in ("probe", "method", "split", "shadow_softness", "angle_scale", "count",
-                                          "samples"))
+    return tuple(entry[name] for name in ("probe", "engine", "method", "split", "horizon_split", "shadow_softness",
+                                          "angle_scale", "reflections", "count", "samples"))
 
 
 def progress_lines(result):
@@ -59,9 +59,11 @@ def second_run(first_run, small_probes, tmp_path_factory):
 def test_every_variant_is_rendered_timed_and_measured(first_run, small_probes):
     out, result, document = first_run
     assert document["scene"] == SCENE
-    expected = {(p, "reference", None, None, None, None, 256) for p in small_probes}
-    expected |= {(p, "world", None, None, None, None, s) for p in small_probes for s in WORLD_SAMPLES}
-    expected |= {(p, "lamps", split, "HARD", None, n, 4) for p in small_probes for split in SPLITS for n in COUNTS}
+    expected = {(p, "CYCLES", "reference", None, None, None, None, None, None, 256) for p in small_probes}
+    expected |= {(p, "CYCLES", "world", None, None, None, None, None, None, s) for p in small_probes
+                 for s in WORLD_SAMPLES}
+    expected |= {(p, "CYCLES", "lamps", split, False, "HARD", None, "world", n, 4) for p in small_probes
+                 for split in SPLITS for n in COUNTS}
     renders = document["renders"]
     assert {identity(e) for e in renders} == expected
     assert len(progress_lines(result)) == len(expected)
@@ -158,7 +160,7 @@ def test_a_third_run_retries_only_the_failure(second_run, small_probes):
     assert result.returncode == 1
     assert "2 of 24 renders to make" in result.stderr
     assert [line.split(":")[0] for line in progress_lines(result)] == [
-        f"[{index}/2] tiny.exr 16 {split} lamps, hard, 4 spp" for index, split in enumerate(SPLITS, 1)]
+        f"[{index}/2] tiny.exr Cycles 16 {split} lamps, hard, 4 spp" for index, split in enumerate(SPLITS, 1)]
 
 
 def test_other_settings_in_the_same_out_are_refused(first_run, small_probes):
@@ -225,9 +227,9 @@ def test_the_page_shows_every_image_table_and_failure_in_chromium(second_run, tm
     assert report["rows"] == [sum(e["probe"] == p["path"] for e in renders) for p in document["probes"]]
     assert report["emptyCells"] == 0
     assert any("light count must be between 1 and 8" in text for text in report["failures"])
-    # world and two kinds of lamps, whole and trimmed, against N and against time; the two kinds' irradiance
-    # error, RMS and max, against N
-    assert report["plots"] == (12 + 4) * len(document["probes"])
+    # world and two kinds of lamps: whole and trimmed error against N and against time, render time against
+    # N; the two kinds' irradiance error, RMS and max, against N
+    assert report["plots"] == (12 + 3 + 4) * len(document["probes"])
 
 
 def test_an_unreadable_results_file_is_refused_not_overwritten(small_probes, tmp_path):
@@ -309,22 +311,24 @@ def test_shadow_variants_are_rows_of_their_own_and_resume(tmp_path):
     assert not np.array_equal(pixels[0], pixels[1]) and not np.array_equal(pixels[1], pixels[2])
     with open(os.path.join(out, "index.html"), encoding="utf-8") as stream:
         page = stream.read()
-    for label in ("median-cut, hard", "median-cut, region ×1", "median-cut, region ×0.5"):
+    for label in ("Cycles median-cut, hard", "Cycles median-cut, region ×1", "Cycles median-cut, region ×0.5"):
         assert page.count(label) >= 2, label  # a row of the grid and of the table, and in the plots
-    assert "4 median-cut lamps, region ×0.5, 2 spp" in page
+    assert "Cycles, 4 median-cut lamps, region ×0.5, 2 spp" in page
 
     result = run_compare(*arguments, "--shadow-softness", "hard", "region", "--angle-scales", 0.25, 0.5)
     assert result.returncode == 0, result.stderr
     assert "1 of 5 renders to make" in result.stderr
     assert [line.split(":")[0] for line in progress_lines(result)] == [
-        "[1/1] probe.exr 4 median-cut lamps, region ×0.25, 2 spp"]
+        "[1/1] probe.exr Cycles 4 median-cut lamps, region ×0.25, 2 spp"]
     assert len(load(out)["renders"]) == 6  # the ×1 row stays in the ledger and the page
 
     document = load(out)  # as the runner wrote it before shadows were variants, after a REGION run
-    document["settings"]["shadow_softness"] = "REGION"
+    document["settings"].update(shadow_softness="REGION", engine="CYCLES", world_in_reflections=True)
+    del document["settings"]["materials"]
     document["renders"] = [e for e in document["renders"] if e["method"] != "lamps" or e["angle_scale"] == 1.0]
     for entry in document["renders"]:
-        for name in ("shadow_softness", "angle_scale", "irradiance_error"):
+        for name in ("shadow_softness", "angle_scale", "irradiance_error", "engine", "horizon_split", "reflections",
+                     "engine_settings"):
             del entry[name]
     (out / "results.json").write_text(json.dumps(document))
     result = run_compare(*arguments, "--shadow-softness", "region")
