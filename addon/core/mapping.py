@@ -14,10 +14,12 @@ with R the XYZ Euler rotation (radians) and S the diagonal scale. Nothing here i
 callers pass plain tuples read from the nodes.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .probe import ProbeError
-from .sphere import column_azimuths, direction_from_angles, euler_xyz_matrix, row_polar_angles
+from .sphere import column_azimuths, direction_from_angles, euler_matrix, euler_xyz_matrix, row_polar_angles
 
 VECTOR_TYPES = ("POINT", "TEXTURE", "VECTOR", "NORMAL")
 AXES = ("NONE", "X", "Y", "Z")
@@ -107,3 +109,73 @@ def rotation_euler_degrees(matrix):
         x = np.arctan2(-rotation[1, 2], rotation[1, 1])
         z = 0.0
     return tuple(float(np.degrees(a)) for a in (x, y, z))
+
+
+@dataclass(frozen=True)
+class FollowingTurn:
+    """How an object turns so that its matrix is a positive multiple of the inverse of one
+    lookup stage (a Mapping node, or texture mapping with its axis mapping) at every rotation:
+
+        matrix = before @ euler_matrix(sign * rotation, rotation_mode) @ diag(scale)
+
+    ``before`` is constant (an axis mapping, a mirror) and becomes the object's parent inverse;
+    ``scale`` (+1 or -1 per axis) its own scale; only the rotation is driven.
+    """
+
+    rotation_mode: str
+    sign: float
+    before: tuple  # 3 x 3, as nested tuples so that turns compare by value
+    scale: tuple
+
+    def matrix(self, rotation):
+        return (np.asarray(self.before) @ euler_matrix(self.sign * np.asarray(rotation, np.float64),
+                                                       self.rotation_mode) @ np.diag(self.scale))
+
+
+def following_turn(vector_type, scale, axis_matrix=None):
+    """The FollowingTurn of a lookup stage of ``vector_type`` with ``scale`` (after ``axis_matrix``,
+    the texture mapping's axis permutation), or None when its scale is not the same size on every
+    axis: such a stage changes solid angles, so no turning object can follow it.
+
+    With R the XYZ Euler rotation (R = Rz Ry Rx) and S = s D the scale (D its signs):
+    POINT, VECTOR (R S) and NORMAL (R S^-1) invert to a multiple of D R^-1, and
+    R^-1 = Rx(-x) Ry(-y) Rz(-z) is the "ZYX" Euler of the negated angles; TEXTURE (S^-1 R^T)
+    inverts to a multiple of R D, the "XYZ" Euler itself. The axis permutation A comes first in
+    the lookup, so its inverse A^T comes last (leftmost) in the object's matrix.
+    """
+    scale = np.asarray(scale, np.float64)
+    size = np.abs(scale)
+    if not np.allclose(size, size[0], rtol=1e-6, atol=0.0):
+        return None
+    signs = np.sign(scale)
+    axis_inverse = np.eye(3) if axis_matrix is None else np.asarray(axis_matrix, np.float64).T
+    if vector_type == "TEXTURE":
+        return FollowingTurn("XYZ", 1.0, _nested(axis_inverse), tuple(float(c) for c in signs))
+    return FollowingTurn("ZYX", -1.0, _nested(axis_inverse @ np.diag(signs)), (1.0, 1.0, 1.0))
+
+
+def _nested(matrix):
+    return tuple(tuple(float(c) for c in row) for row in matrix)
+
+
+def rig_local_direction(direction, lookup_matrix, fixed_matrix):
+    """A light's direction in the frame of a rig's innermost object, whose matrix is (a multiple
+    of) lookup^-1 @ fixed: the image direction the light was found at, seen back through
+    ``fixed_matrix``, the product of the stages the rig cannot turn (identity when it turns all)."""
+    image_direction = np.asarray(lookup_matrix, np.float64) @ np.asarray(direction, np.float64)
+    local = np.linalg.solve(np.asarray(fixed_matrix, np.float64), image_direction)
+    return local / np.linalg.norm(local)
+
+
+def rig_lookup_matrix(rig_matrix, fixed_matrix):
+    """The lookup matrix (up to a positive factor) that a rig whose innermost object has
+    ``rig_matrix`` shows its lamps under: fixed @ rig^-1."""
+    return np.asarray(fixed_matrix, np.float64) @ np.linalg.inv(np.asarray(rig_matrix, np.float64))
+
+
+def same_direction_map(a, b, tolerance=1e-4):
+    """Whether two invertible 3 x 3 matrices turn every direction the same way, i.e. one is a
+    positive multiple of the other (each is scaled to determinant +-1 and compared)."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    normalised = [m / np.cbrt(abs(np.linalg.det(m))) for m in (a, b)]
+    return bool(np.allclose(normalised[0], normalised[1], rtol=0.0, atol=tolerance))

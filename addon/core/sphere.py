@@ -48,12 +48,27 @@ def direction_to_pixel(direction, width, height):
 
 def euler_xyz_matrix(degrees):
     """Rotation matrix of a Blender XYZ Euler rotation given in degrees (R = Rz @ Ry @ Rx)."""
-    rx, ry, rz = np.radians(np.asarray(degrees, np.float64))
-    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
-    x_rot = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    y_rot = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    z_rot = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return z_rot @ y_rot @ x_rot
+    return euler_matrix(np.radians(np.asarray(degrees, np.float64)), "XYZ")
+
+
+def euler_matrix(radians, order="XYZ"):
+    """Rotation matrix of a Blender Euler rotation (radians, one angle per axis X, Y, Z) in any of
+    Blender's rotation modes: ``order`` names the axes in the order they turn a vector, so "XYZ"
+    is Rz @ Ry @ Rx and "ZYX" is Rx @ Ry @ Rz."""
+    angles = dict(zip("XYZ", np.asarray(radians, np.float64)))
+    matrix = np.eye(3)
+    for axis in order:
+        matrix = _axis_rotation(axis, angles[axis]) @ matrix
+    return matrix
+
+
+def _axis_rotation(axis, angle):
+    c, s = np.cos(angle), np.sin(angle)
+    if axis == "X":
+        return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    if axis == "Y":
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def cone_angle(solid_angle):

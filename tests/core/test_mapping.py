@@ -6,8 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from addon.core.mapping import (
-    axis_mapping_matrix, is_similarity, rotation_euler_degrees, solid_angle_weights, vector_transform_matrix,
-    world_radiance)
+    VECTOR_TYPES, axis_mapping_matrix, following_turn, is_similarity, rig_local_direction, rig_lookup_matrix,
+    rotation_euler_degrees, same_direction_map, solid_angle_weights, vector_transform_matrix, world_radiance)
 from addon.core.probe import ProbeError
 from addon.core.sphere import euler_xyz_matrix, row_solid_angles
 
@@ -104,3 +104,65 @@ def test_rotation_euler_degrees_round_trips(rotation):
 def test_rotation_euler_degrees_at_gimbal_lock(pitch):
     matrix = euler_xyz_matrix((30.0, pitch, 40.0))
     np.testing.assert_allclose(euler_xyz_matrix(rotation_euler_degrees(matrix)), matrix, atol=1e-9)
+
+
+axis_orders = st.permutations(("X", "Y", "Z"))
+signs = st.tuples(*[st.sampled_from((1.0, -1.0))] * 3)
+
+
+def assert_positive_multiple_of_identity(matrix):
+    factor = matrix[0, 0]
+    assert factor > 0.0
+    np.testing.assert_allclose(matrix / factor, np.eye(3), atol=1e-9)
+
+
+@given(st.sampled_from(VECTOR_TYPES), rotations, st.floats(0.2, 5.0), signs, axis_orders)
+def test_following_turn_inverts_every_stage_with_a_uniform_scale(vector_type, rotation, size, sign, axes):
+    scale = size * np.asarray(sign)
+    axis_matrix = axis_mapping_matrix(*axes)
+    stage = vector_transform_matrix(vector_type, ZERO, rotation, scale) @ axis_matrix
+    turn = following_turn(vector_type, scale, axis_matrix)
+    assert_positive_multiple_of_identity(turn.matrix(rotation) @ stage)
+    assert following_turn(vector_type, scale * 2.0, axis_matrix) == turn  # the size never matters
+
+
+@given(st.sampled_from(VECTOR_TYPES), rotations)
+def test_following_turn_only_drives_the_rotation(vector_type, rotation):
+    """The constant parts do not depend on the rotation: one turn serves every frame."""
+    turn = following_turn(vector_type, (1.0, -1.0, 1.0))
+    stage = vector_transform_matrix(vector_type, ZERO, rotation, (1.0, -1.0, 1.0))
+    assert_positive_multiple_of_identity(turn.matrix(rotation) @ stage)
+    assert turn.rotation_mode == ("XYZ" if vector_type == "TEXTURE" else "ZYX")
+
+
+def test_non_uniform_scales_cannot_be_followed():
+    assert following_turn("POINT", (1.0, 1.0, 1.5)) is None
+    assert following_turn("TEXTURE", (2.0, -2.0, 2.0)) is not None
+
+
+@given(rotations, rotations, st.tuples(*[st.floats(0.5, 2.0)] * 3), st.floats(-1, 1), st.floats(-1, 1),
+       st.floats(0.2, 1.0))
+def test_rig_local_direction_under_the_rig_matrix_is_the_world_direction(fixed_rotation, turned_rotation,
+                                                                          fixed_scale, x, y, z):
+    """lookup = F G with F fixed (here non-uniform) and G turned: a rig matrix G^-1 over lamps at
+    rig_local_direction gives back every light's world direction M^-1 d."""
+    fixed = vector_transform_matrix("POINT", ZERO, fixed_rotation, fixed_scale)
+    turned = vector_transform_matrix("POINT", ZERO, turned_rotation, (1.0, 1.0, 1.0))
+    lookup = fixed @ turned
+    direction = np.linalg.solve(lookup, [x, y, z])
+    direction /= np.linalg.norm(direction)
+    local = rig_local_direction(direction, lookup, fixed)
+    assert np.isclose(np.linalg.norm(local), 1.0)
+    world = np.linalg.inv(turned) @ local
+    np.testing.assert_allclose(world / np.linalg.norm(world), direction, atol=1e-9)
+    assert same_direction_map(rig_lookup_matrix(np.linalg.inv(turned), fixed), lookup)
+    np.testing.assert_allclose(rig_local_direction(direction, lookup, np.eye(3)),
+                               lookup @ direction / np.linalg.norm(lookup @ direction), atol=1e-12)
+
+
+def test_same_direction_map_allows_positive_factors_only():
+    turn = euler_xyz_matrix((10.0, 20.0, 30.0))
+    assert same_direction_map(turn, 3.0 * turn)
+    assert not same_direction_map(turn, -turn)
+    assert not same_direction_map(turn, euler_xyz_matrix((10.0, 20.0, 30.1)))
+    assert same_direction_map(turn, euler_xyz_matrix((10.0, 20.0, 30.001)), tolerance=1e-4)

@@ -2,7 +2,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from addon.core.sphere import (cone_angle, direction_to_pixel, euler_xyz_matrix, pixel_direction,
+from addon.core.sphere import (cone_angle, direction_to_pixel, euler_matrix, euler_xyz_matrix, pixel_direction,
                                row_solid_angles)
 
 angles = st.floats(-360, 360, allow_nan=False)
@@ -38,6 +38,22 @@ def test_euler_matrix_is_a_rotation_applied_x_then_y_then_z(rx, ry, rz):
     assert np.isclose(np.linalg.det(matrix), 1.0)
     only = [euler_xyz_matrix(v) for v in ((rx, 0, 0), (0, ry, 0), (0, 0, rz))]
     assert np.allclose(matrix, only[2] @ only[1] @ only[0])
+
+
+ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+
+@given(angles, angles, angles, st.sampled_from(ORDERS))
+def test_euler_matrix_turns_about_each_axis_in_the_order_named(rx, ry, rz, order):
+    by_axis = {"X": euler_xyz_matrix((rx, 0, 0)), "Y": euler_xyz_matrix((0, ry, 0)), "Z": euler_xyz_matrix((0, 0, rz))}
+    expected = by_axis[order[2]] @ by_axis[order[1]] @ by_axis[order[0]]
+    assert np.allclose(euler_matrix(np.radians((rx, ry, rz)), order), expected, atol=1e-12)
+
+
+@given(angles, angles, angles)
+def test_zyx_euler_of_the_negated_angles_inverts_an_xyz_euler(rx, ry, rz):
+    xyz = euler_xyz_matrix((rx, ry, rz))
+    assert np.allclose(euler_matrix(-np.radians((rx, ry, rz)), "ZYX") @ xyz, np.eye(3), atol=1e-12)
 
 
 def test_euler_z_90_turns_x_to_y():
