@@ -4,8 +4,8 @@ From the active World Output the shader is followed through reroutes, muted node
 groups and Mix/Add Shaders to a Background node, and from its Color to an Environment
 Texture with an image. Along the way the Background strength (times a constant Mix factor)
 and every Mapping node and the texture's own texture mapping are collected into the
-lookup matrix of the core. Anything the lights could not reproduce is a ProbeError whose
-message names the node to change.
+lookup matrix of the core, each with where its rotation is stored (for the rig's drivers).
+Anything the lights could not reproduce is a ProbeError whose message names the node to change.
 """
 
 import functools
@@ -29,6 +29,30 @@ DIRECTION_COORDINATES = frozenset({"Generated", "Object"})
 
 
 @dataclass(frozen=True)
+class ValueHolder:
+    """Where one number the lights depend on is stored, for drivers: component ``index`` (None
+    for a single number) of the property at ``path`` of ``struct`` (a socket or a texture node)."""
+
+    struct: object
+    path: str
+    index: object = None
+
+
+@dataclass(frozen=True)
+class LookupStage:
+    """One transform between the world direction and the image lookup: a Mapping node, or the
+    Environment Texture's own texture mapping (whose axis mapping is ``axis_matrix``)."""
+
+    node: bpy.types.Node
+    vector_type: str
+    rotation: tuple  # XYZ Euler, radians
+    scale: tuple
+    axis_matrix: np.ndarray
+    rotation_holders: tuple  # a ValueHolder for each of X, Y, Z
+    matrix: np.ndarray  # what the stage does to a direction
+
+
+@dataclass(frozen=True)
 class WorldProbe:
     """Where a world's lighting comes from."""
 
@@ -38,6 +62,9 @@ class WorldProbe:
     image: bpy.types.Image
     lookup_matrix: np.ndarray  # 3 x 3, world direction -> image lookup direction
     strength: float  # Background strength times the Mix Shader weights on the way
+    strength_holder: ValueHolder  # where the Background strength is stored
+    stages: tuple  # the LookupStages of lookup_matrix, the texture mapping first (innermost)
+    direction_input: object  # the input socket the world direction enters the stages through
 
 
 @dataclass(frozen=True)
@@ -170,30 +197,47 @@ def _probe(world, background, color, weight):
     if texture.projection != "EQUIRECTANGULAR":
         raise ProbeError(f"{label} uses the {texture.projection.replace('_', ' ').title()} projection; "
                          "only Equirectangular world images can be turned into lights")
-    strength = _constant(background.inputs["Strength"], groups, f"Background '{background.name}' Strength")
+    strength_holder = ValueHolder(_constant_holder(background.inputs["Strength"], groups,
+                                                   f"Background '{background.name}' Strength"), "default_value")
+    stages, direction_input = _lookup_stages(texture, groups)
     return WorldProbe(world=world, background=background, texture=texture, image=texture.image,
-                      lookup_matrix=_lookup_matrix(texture, groups), strength=float(strength) * weight)
+                      lookup_matrix=functools.reduce(np.matmul, [stage.matrix for stage in stages]),
+                      strength=float(strength_holder.struct.default_value) * weight,
+                      strength_holder=strength_holder, stages=tuple(stages), direction_input=direction_input)
 
 
-def _lookup_matrix(texture, groups):
-    """Texture mapping after the chain of Mapping nodes feeding the texture's Vector."""
+def _lookup_stages(texture, groups):
+    """The texture mapping, then the chain of Mapping nodes feeding the texture's Vector, and
+    the input socket at the chain's far end."""
     mapping = texture.texture_mapping
     label = f"Environment Texture '{texture.name}' texture mapping"
     if mapping.use_min or mapping.use_max:
         raise ProbeError(f"{label} clamps the vector (Min/Max); switch clamping off")
-    matrix = (vector_transform_matrix(mapping.vector_type, tuple(mapping.translation), tuple(mapping.rotation),
-                                      tuple(mapping.scale), name=label)
-              @ axis_mapping_matrix(mapping.mapping_x, mapping.mapping_y, mapping.mapping_z, name=label))
-    vector = _source(texture.inputs["Vector"], groups)
+    axis_matrix = axis_mapping_matrix(mapping.mapping_x, mapping.mapping_y, mapping.mapping_z, name=label)
+    stages = [LookupStage(
+        node=texture, vector_type=mapping.vector_type, rotation=tuple(mapping.rotation), scale=tuple(mapping.scale),
+        axis_matrix=axis_matrix,
+        rotation_holders=tuple(ValueHolder(texture, "texture_mapping.rotation", axis) for axis in range(3)),
+        matrix=vector_transform_matrix(mapping.vector_type, tuple(mapping.translation), tuple(mapping.rotation),
+                                       tuple(mapping.scale), name=label) @ axis_matrix)]
+    direction_input = texture.inputs["Vector"]
+    vector = _source(direction_input, groups)
     while vector.node is not None and vector.node.type == "MAPPING":
         node, label = vector.node, f"Mapping '{vector.node.name}'"
         location = (0.0, 0.0, 0.0)
         if node.vector_type in ("POINT", "TEXTURE"):
             location = _constant(node.inputs["Location"], vector.groups, f"{label} Location")
-        matrix = matrix @ vector_transform_matrix(
-            node.vector_type, location, _constant(node.inputs["Rotation"], vector.groups, f"{label} Rotation"),
-            _constant(node.inputs["Scale"], vector.groups, f"{label} Scale"), name=label)
-        vector = _source(node.inputs["Vector"], vector.groups)
+        rotation = _constant(node.inputs["Rotation"], vector.groups, f"{label} Rotation")
+        scale = _constant(node.inputs["Scale"], vector.groups, f"{label} Scale")
+        rotation_holder = _constant_holder(node.inputs["Rotation"], vector.groups, f"{label} Rotation")
+        holders = tuple(ValueHolder(rotation_holder, "default_value", None if rotation_holder.type == "VALUE" else axis)
+                        for axis in range(3))
+        stages.append(LookupStage(
+            node=node, vector_type=node.vector_type, rotation=rotation, scale=scale, axis_matrix=np.eye(3),
+            rotation_holders=holders,
+            matrix=vector_transform_matrix(node.vector_type, location, rotation, scale, name=label)))
+        direction_input = node.inputs["Vector"]
+        vector = _source(direction_input, vector.groups)
         if vector.node is None:
             raise ProbeError(f"{label} has nothing connected to its Vector input, so the world is one flat colour; "
                              "connect a Texture Coordinate node's Generated output")
@@ -201,10 +245,10 @@ def _lookup_matrix(texture, groups):
         if vector.socket != texture.inputs["Vector"]:
             raise ProbeError(f"Environment Texture '{texture.name}' looks up a fixed vector, so the world is one "
                              "flat colour")
-        return matrix
+        return stages, direction_input
     node = vector.node
     if node.type == "TEX_COORD" and vector.socket.identifier in DIRECTION_COORDINATES and node.object is None:
-        return matrix
+        return stages, direction_input
     raise ProbeError(f"Environment Texture '{texture.name}': its vector comes from '{node.name}' "
                      f"({node.bl_label} {vector.socket.name}); only Mapping nodes and Texture Coordinate "
                      "Generated/Object can be followed")
@@ -236,16 +280,24 @@ def _backgrounds(socket, groups, weight):
 
 
 def _constant(socket, groups, label):
-    """The fixed value of an input socket (followed through reroutes, groups and Value nodes)."""
+    """The fixed value of an input socket (followed through reroutes, groups and Value nodes);
+    a Value node feeding a vector gives it in every component, as Blender converts it."""
+    value = _constant_holder(socket, groups, label).default_value
+    if isinstance(value, float):
+        return value if socket.type == "VALUE" else tuple(value for _ in socket.default_value)
+    return tuple(float(c) for c in value)
+
+
+def _constant_holder(socket, groups, label):
+    """The socket whose default_value is an input's fixed value: the input itself (or the group
+    node's input it comes from) or a Value node's output."""
     source = _source(socket, groups)
     if source.node is None:
-        value = source.socket.default_value
-    elif source.node.type == "VALUE":
-        value = source.node.outputs[0].default_value
-    else:
-        raise ProbeError(f"{label} is driven by '{source.node.name}' ({source.node.bl_label}); "
-                         "only fixed values can be turned into lights")
-    return float(value) if isinstance(value, float) else tuple(float(c) for c in value)
+        return source.socket
+    if source.node.type == "VALUE":
+        return source.node.outputs[0]
+    raise ProbeError(f"{label} is driven by '{source.node.name}' ({source.node.bl_label}); "
+                     "only fixed values can be turned into lights")
 
 
 def _source(socket, groups):

@@ -177,3 +177,22 @@ def test_unreadable_images_are_explained(tmp_path):
     square = bpy.data.images.load(write_exr(tmp_path / "square.exr", np.ones((16, 16, 3))))
     with pytest.raises(ProbeError, match="16x16.*twice as wide"):
         read_probe_pixels(square)
+
+
+def test_lookup_stages_say_where_each_rotation_is_stored(empty_file):
+    world, texture, background = environment_world(empty_file, generated_image("probe", GRADIENT), strength=1.5)
+    mapping = add_mapping(world, texture, rotation=(0.3, -0.2, 1.1))
+    value = world.node_tree.nodes.new("ShaderNodeValue")
+    value.outputs[0].default_value = 0.4
+    world.node_tree.links.new(value.outputs[0], mapping.inputs["Scale"])  # a Value node gives all three axes
+    probe = find_world_probe(world)
+    assert [stage.node for stage in probe.stages] == [texture, mapping]
+    assert probe.stages[1].scale == pytest.approx((0.4, 0.4, 0.4))
+    np.testing.assert_allclose(probe.stages[0].matrix @ probe.stages[1].matrix, probe.lookup_matrix)
+    assert probe.direction_input == mapping.inputs["Vector"]
+    holders = probe.stages[1].rotation_holders
+    assert [(h.struct, h.path, h.index) for h in holders] == [(mapping.inputs["Rotation"], "default_value", i)
+                                                              for i in range(3)]
+    assert [h.index for h in probe.stages[0].rotation_holders] == [0, 1, 2]
+    assert probe.stages[0].rotation_holders[0].path == "texture_mapping.rotation"
+    assert probe.strength_holder.struct == background.inputs["Strength"] and probe.strength == pytest.approx(1.5)
