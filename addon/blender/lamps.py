@@ -2,7 +2,9 @@
 
 The collection and lamps carry ID properties so that a re-run or Clear removes exactly
 what was made here (and their light data, so nothing is left orphaned) and never a user's
-own lights. The collection also keeps the light-list document for exporting.
+own lights. Every lamp points at its collection, so it is found wherever it has been moved;
+the collection points at the world it was made from (a pointer survives renames) and keeps
+the light-list document for exporting.
 """
 
 import json
@@ -17,11 +19,13 @@ COLLECTION_NAME = "Median Cut Lights"
 LAMP_NAME = "Median Cut Light"  # followed by the light's index
 DOCUMENT_KEY = "median_cut_lights_document"  # on the collection: the light-list JSON it was made from
 LAMP_KEY = "median_cut_lights_index"  # on each lamp object: its light's index
+OWNER_KEY = "median_cut_lights_constellation"  # on each lamp and rig object: its constellation's collection
+WORLD_KEY = "median_cut_lights_source_world"  # on the collection: the world it was made from
 SHADOW_SOFTNESS = ("HARD", "REGION")
 
 
 def create_constellation(scene, light_set, shadow_softness="HARD", angle_scale=1.0, document=None,
-                         in_reflections=True):
+                         in_reflections=True, world=None):
     """Replace the scene's constellation with one sun per light of ``light_set``.
 
     Each sun's strength is its light's irradiance, its colour the light's colour and its
@@ -29,7 +33,8 @@ def create_constellation(scene, light_set, shadow_softness="HARD", angle_scale=1
     0 for HARD shadows or ``angle_scale`` times its region's angular diameter for REGION.
     ``document`` is the light-list dict kept for export (built without a source if omitted).
     ``in_reflections`` False makes the suns invisible to glossy rays (Cycles), for when the
-    world itself still lights reflections: the light is then not counted twice.
+    world itself still lights reflections: the light is then not counted twice. ``world`` is
+    the world the lights come from.
     """
     if shadow_softness not in SHADOW_SOFTNESS:
         raise ValueError(f"shadow_softness must be one of {SHADOW_SOFTNESS}, got {shadow_softness!r}")
@@ -51,10 +56,13 @@ def create_constellation(scene, light_set, shadow_softness="HARD", angle_scale=1
         lamp.rotation_quaternion = Vector(light.direction).to_track_quat("Z", "Y")
         lamp.visible_glossy = in_reflections
         lamp[LAMP_KEY] = index
+        lamp[OWNER_KEY] = collection
         collection.objects.link(lamp)
     if document is None:
         document = light_list_document(light_set, "", "")
     collection[DOCUMENT_KEY] = json.dumps(document)
+    if world is not None:
+        collection[WORLD_KEY] = world
     return collection
 
 
@@ -67,6 +75,7 @@ def remove_constellation(scene):
     removed = _remove_lamps(collection)
     if collection.objects or collection.children:
         del collection[DOCUMENT_KEY]  # the user keeps their own things in it
+        collection.pop(WORLD_KEY, None)
     else:
         bpy.data.collections.remove(collection)
     return removed
@@ -85,16 +94,27 @@ def constellation_document(scene):
 
 def constellation_world(scene):
     """The world the scene's constellation was made from (its lighting may be hidden), or None."""
-    document = constellation_document(scene)
-    name = document.get("blender", {}).get("world") if document else None
-    return bpy.data.worlds.get(name) if name else None
+    collection = find_constellation(scene)
+    return None if collection is None else collection.get(WORLD_KEY)
+
+
+def constellation_lamps(collection):
+    """The lamps of a constellation in light order, wherever they are linked."""
+    return sorted(constellation_objects(collection, LAMP_KEY), key=lambda lamp: lamp[LAMP_KEY])
+
+
+def constellation_objects(collection, key):
+    """Objects marked with ``key`` that belong to ``collection``'s constellation."""
+    return [obj for obj in bpy.data.objects if key in obj and obj.get(OWNER_KEY) == collection]
 
 
 def _remove_lamps(collection):
-    lamps = [obj for obj in collection.objects if LAMP_KEY in obj]
+    """Remove the lamps and the light data only they use, in one batch (removing IDs one by one
+    rescans the whole file each time: seconds for a thousand lamps)."""
+    lamps = constellation_objects(collection, LAMP_KEY)
+    uses = {}
     for lamp in lamps:
-        data = lamp.data
-        bpy.data.objects.remove(lamp)
-        if data is not None and data.users == 0:
-            bpy.data.lights.remove(data)
+        if lamp.data is not None:
+            uses[lamp.data] = uses.get(lamp.data, 0) + 1
+    bpy.data.batch_remove(lamps + [data for data, count in uses.items() if data.users == count])
     return len(lamps)

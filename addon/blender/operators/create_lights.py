@@ -69,7 +69,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             restore_world_lighting(previous_world)  # the scene's world was swapped since the last run
         world_in_reflections = self.hide_world_lighting and self.keep_glossy
         create_constellation(scene, light_set, self.shadow_softness, self.angle_scale, document,
-                             in_reflections=not world_in_reflections)
+                             in_reflections=not world_in_reflections, world=probe.world)
         if self.hide_world_lighting:
             hide_world_lighting(probe.world, keep_glossy=self.keep_glossy)
         else:
