@@ -1,10 +1,13 @@
 """The Median Cut Lights panel, in World Properties and in the 3D Viewport sidebar ("Lights" tab)."""
 
+import textwrap
+
 import bpy
 
 from ..core.color import luminance
 from .lamps import constellation_document
 from .properties import pass_settings
+from .rig import INTENSITY, ROTATION_OFFSET, SOFTNESS, rig_status
 
 
 def draw_panel(layout, context):
@@ -32,9 +35,40 @@ def draw_panel(layout, context):
         if error is not None:
             layout.label(text=f"Irradiance error: rms {error['rms']:.1%}, max {error['max']:.1%}",
                          icon="NONE")
+        draw_rig(layout, context.scene)
         row = layout.row(align=True)
         row.operator("world.median_cut_lights_clear", icon="X")
         row.operator("world.median_cut_lights_export", icon="EXPORT")
+
+
+def draw_rig(layout, scene):
+    """Whether the lamps follow the world (or Update when they cannot), and the rig's controls."""
+    status = rig_status(scene)
+    box = layout.box()
+    if status is None:
+        box.label(text="Plain lamps: they do not follow the world", icon="UNLINKED")
+        return
+    if status.problem:
+        column = box.column(align=True)
+        column.alert = True
+        _wrapped_label(column, status.problem, "ERROR")
+        box.operator("world.median_cut_lights_update", icon="FILE_REFRESH")
+    else:
+        box.label(text="Following the world's rotation and strength", icon="LINKED")
+    if status.note:
+        _wrapped_label(box.column(align=True), status.note, "INFO")
+    column = box.column()
+    column.prop(status.rig, f'["{INTENSITY}"]', text=INTENSITY)
+    row = column.row()
+    row.active = status.soft
+    row.prop(status.rig, f'["{SOFTNESS}"]', text=SOFTNESS)
+    column.prop(status.rig, f'["{ROTATION_OFFSET}"]', text=ROTATION_OFFSET)
+    box.operator("world.median_cut_lights_bake", icon="OUTLINER_OB_LIGHT")
+
+
+def _wrapped_label(layout, text, icon):
+    for number, line in enumerate(textwrap.wrap(text, 44)):
+        layout.label(text=line, icon=icon if number == 0 else "BLANK1")
 
 
 class _MedianCutLightsPanel:

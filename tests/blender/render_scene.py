@@ -5,6 +5,7 @@ import os
 import bpy
 import numpy as np
 import OpenEXR
+from bpy_extras.object_utils import world_to_camera_view
 from mathutils import Vector
 
 RESOLUTION = 48
@@ -46,6 +47,24 @@ def render_pixels(scene, folder, name):
     """Render the scene to ``folder/name.exr`` and return its H x W x 3 linear pixels."""
     scene.render.filepath = os.path.join(folder, name + ".exr")
     bpy.ops.render.render(write_still=True)
-    with OpenEXR.File(scene.render.filepath) as exr:
+    return read_pixels(scene.render.filepath)
+
+
+def render_animation_pixels(scene, folder, name):
+    """Render the scene's frame range as an animation to ``folder/name_####.exr``; the pixels of each frame."""
+    scene.render.filepath = os.path.join(folder, name + "_####")
+    bpy.ops.render.render(animation=True)
+    return [read_pixels(os.path.join(folder, f"{name}_{frame:04d}.exr"))
+            for frame in range(scene.frame_start, scene.frame_end + 1)]
+
+
+def read_pixels(path):
+    with OpenEXR.File(path) as exr:
         channels = exr.channels()
         return np.asarray(channels["RGBA"].pixels if "RGBA" in channels else channels["RGB"].pixels)[:, :, :3]
+
+
+def ground_pixel(scene, x):
+    """(row from the top, column) of the ground point (x, 0, 0) in the render."""
+    u, v, _ = world_to_camera_view(scene, scene.camera, Vector((x, 0.0, 0.0)))
+    return int(RESOLUTION * (1.0 - v)), int(RESOLUTION * u)

@@ -10,6 +10,7 @@ from mathutils import Vector
 from addon.blender.lamps import COLLECTION_NAME, LAMP_KEY
 from addon.blender.operators import WORLD_OT_median_cut_lights, WORLD_OT_median_cut_lights_clear
 from addon.blender.preview import PREVIEW_IMAGE
+from addon.blender.rig import OFFSET_NODE, RIG_NAME
 from addon.core.extract import extract_lights
 from addon.core.light_list import read_light_list
 from addon.core.probe import prepare_radiance
@@ -30,7 +31,7 @@ def core_lights(path, count, rotation_deg=(0.0, 0.0, 0.0), strength=1.0):
 def lamps(scene):
     collection = bpy.data.collections[COLLECTION_NAME]
     assert collection.name in scene.collection.children
-    return sorted(collection.objects, key=lambda obj: obj[LAMP_KEY])
+    return sorted((obj for obj in collection.objects if LAMP_KEY in obj), key=lambda obj: obj[LAMP_KEY])
 
 
 def scene_state(scene):
@@ -85,7 +86,8 @@ def test_rerun_replaces_the_constellation_and_keeps_user_lights(empty_file, bund
     bpy.ops.world.median_cut_lights(count=5)
     assert len(lamps(empty_file)) == 5
     assert sorted(bpy.data.lights.keys()) == sorted(["Key Light"] + [f"Median Cut Light {i}" for i in range(5)])
-    assert len(bpy.data.objects) == 6 and len(bpy.data.collections) == 1
+    assert sum(obj.type == "LIGHT" for obj in bpy.data.objects) == 6 and len(bpy.data.collections) == 1
+    assert [obj.name for obj in bpy.data.objects if obj.type == "EMPTY"].count(RIG_NAME) == 1
     bpy.ops.world.median_cut_lights_clear()
     assert [o.name for o in bpy.data.objects] == ["Key Light"] and bpy.data.lights.keys() == ["Key Light"]
     assert len(bpy.data.collections) == 0
@@ -125,10 +127,14 @@ def test_swapped_world_gets_its_lighting_back(empty_file, bundled_probe):
     assert "median_cut_lights_world" not in second and "median_cut_lights_world" in first
 
 
-def test_world_left_alone_when_asked(empty_file, bundled_probe):
-    world, _, _ = environment_world(empty_file, bundled_probe("forest.exr"))
+def test_world_keeps_its_lighting_when_asked(empty_file, bundled_probe):
+    world, _, background = environment_world(empty_file, bundled_probe("forest.exr"))
     before = world_tree_snapshot(world)
     bpy.ops.world.median_cut_lights(count=4, hide_world_lighting=False)
+    assert world.node_tree.nodes["World Output"].inputs["Surface"].links[0].from_node == background
+    added = set(world_tree_snapshot(world)["nodes"]) - set(before["nodes"])
+    assert added == {OFFSET_NODE, "Texture Coordinate"}  # only the rig's Rotation Offset, fed the view direction
+    bpy.ops.world.median_cut_lights_clear()
     assert world_tree_snapshot(world) == before
 
 

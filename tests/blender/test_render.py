@@ -8,10 +8,8 @@ takes a few seconds. The camera sees only the ground and the sphere, so the sky 
 import bpy
 import numpy as np
 import pytest
-from bpy_extras.object_utils import world_to_camera_view
-from mathutils import Vector
 
-from .render_scene import RESOLUTION, build_diffuse_scene, configure_cycles, render_pixels
+from .render_scene import build_diffuse_scene, configure_cycles, ground_pixel, render_pixels
 from tests.exr_files import write_exr
 
 from .worlds import add_mapping, environment_world
@@ -69,10 +67,10 @@ def test_world_in_reflections_is_not_counted_twice(empty_file, bundled_probe, tm
     configure_cycles(empty_file, SAMPLES)
     world = render_pixels(empty_file, str(tmp_path), "world").mean()
     bpy.ops.world.median_cut_lights(count=64, keep_glossy=True)
-    assert not any(lamp.visible_glossy for lamp in bpy.data.collections["Median Cut Lights"].objects)
+    assert not any(lamp.visible_glossy for lamp in bpy.data.objects if lamp.type == "LIGHT")
     split = render_pixels(empty_file, str(tmp_path), "split").mean()
     bpy.ops.world.median_cut_lights(count=64, keep_glossy=False)
-    assert all(lamp.visible_glossy for lamp in bpy.data.collections["Median Cut Lights"].objects)
+    assert all(lamp.visible_glossy for lamp in bpy.data.objects if lamp.type == "LIGHT")
     assert split == pytest.approx(world, rel=0.03)
 
 
@@ -86,11 +84,7 @@ def test_single_bright_spot_casts_the_shadow_away_from_it(empty_file, tmp_path):
     build_diffuse_scene(empty_file)
     configure_cycles(empty_file, SAMPLES)
 
-    def ground_pixel(x):
-        u, v, _ = world_to_camera_view(empty_file, empty_file.camera, Vector((x, 0.0, 0.0)))
-        return int(RESOLUTION * (1.0 - v)), int(RESOLUTION * u)  # row from the top, column
-
-    shadow_side, lit_side = ground_pixel(-1.6), ground_pixel(1.6)
+    shadow_side, lit_side = ground_pixel(empty_file, -1.6), ground_pixel(empty_file, 1.6)
     renders = {"world": render_pixels(empty_file, str(tmp_path), "spot_world")}
     bpy.ops.world.median_cut_lights(count=4)
     renders["lights"] = render_pixels(empty_file, str(tmp_path), "spot_lights")

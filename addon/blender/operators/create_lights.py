@@ -12,7 +12,8 @@ from ...core.mapping import rotation_euler_degrees, world_radiance
 from ...core.probe import ProbeError
 from ..lamps import constellation_world, create_constellation
 from ..preview import show_region_preview
-from ..properties import CORE_METHODS, light_options
+from ..properties import CORE_METHODS, LIGHT_OPTION_NAMES, light_options
+from ..rig import build_rig, remove_rotation_offset
 from ..world_probe import find_world_probe, read_probe_pixels
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
@@ -63,13 +64,16 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             "irradiance_error": quality,
             "blender": {"world": probe.world.name, "image": probe.image.name, "reader": pixels.reader,
                         "lookup_matrix": probe.lookup_matrix.tolist(), "shadow_softness": self.shadow_softness,
-                        "angle_scale": self.angle_scale}})
+                        "angle_scale": self.angle_scale,
+                        "options": {name: getattr(self, name) for name in LIGHT_OPTION_NAMES}}})
         previous_world = constellation_world(scene)
         if previous_world is not None and previous_world != probe.world:
             restore_world_lighting(previous_world)  # the scene's world was swapped since the last run
+            remove_rotation_offset(previous_world)
         world_in_reflections = self.hide_world_lighting and self.keep_glossy
-        create_constellation(scene, light_set, self.shadow_softness, self.angle_scale, document,
-                             in_reflections=not world_in_reflections, world=probe.world)
+        collection = create_constellation(scene, light_set, self.shadow_softness, self.angle_scale, document,
+                                          in_reflections=not world_in_reflections, world=probe.world)
+        build_rig(scene, collection, probe, light_set)
         if self.hide_world_lighting:
             hide_world_lighting(probe.world, keep_glossy=self.keep_glossy)
         else:

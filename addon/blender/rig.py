@@ -1,0 +1,441 @@
+"""The rig: the constellation's suns hang from Empties driven so that they follow the world's
+rotation and strength at every frame, in the viewport and in (animation) renders.
+
+The suns sit in the probe's own frame under a chain of Empties in the constellation's
+collection. At the top, "Median Cut Lights Rig" turns about world Z by its Rotation Offset;
+under it comes one Empty per lookup stage (Mapping nodes from the world side in, then the
+Environment Texture's own mapping), each turning as the inverse of its stage
+(core.mapping.following_turn), so that a lamp's world direction is R^-1 (image direction)
+whatever the rotations are. The Rotation Offset also drives a Mapping node that the add-on
+adds at the world side of the chain, so the background and the lights cannot drift apart.
+Every sun's energy is driven by the Background strength (times the constant Mix weights) and
+the rig's Intensity, every soft sun's angle by its Softness.
+
+All drivers are simple expressions, which Blender evaluates without Python: they work in a
+file opened without "Auto Run Python Scripts" and without the add-on. A stage with a
+non-uniform scale changes solid angles, so no turn can follow it: it and everything inside it
+stay as they were at creation, and the rig follows only the turns outside it.
+"""
+
+import json
+import math
+import os
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+from mathutils import Matrix, Vector
+
+from ..core.color import luminance
+from ..core.mapping import (following_turn, rig_local_direction, rig_lookup_matrix, rotation_euler_degrees,
+                            same_direction_map)
+from ..core.probe import ProbeError
+from ..core.sphere import euler_matrix
+from .lamps import (LAMP_KEY, OWNER_KEY, constellation_document, constellation_lamps, constellation_objects,
+                    constellation_world, find_constellation)
+from .world_probe import find_world_probe
+
+RIG_NAME = "Median Cut Lights Rig"
+RIG_KEY = "median_cut_lights_rig"  # on the top Empty: JSON of what the rig was made to follow
+IMAGE_KEY = "median_cut_lights_image"  # on the top Empty: the image the lamps were made from
+STAGE_KEY = "median_cut_lights_stage"  # on the Empties under it: their place in the chain, outermost 0
+OWNED_NODE_KEY = "median_cut_lights_node"  # on world nodes the rig added: "offset" or "coordinates"
+MADE_ANIMATION_KEY = "median_cut_lights_made_animation_data"  # on the offset node: it gave its tree AnimData
+OFFSET_NODE = "Median Cut Lights Rotation Offset"
+INTENSITY, SOFTNESS, ROTATION_OFFSET = "Intensity", "Softness", "Rotation Offset"
+CONTROLS = {  # the artist's controls on the rig: custom properties (name -> their UI data)
+    INTENSITY: {"default": 1.0, "min": 0.0, "soft_max": 4.0,
+                "description": "Multiplies the strength of every lamp (which also follows the Background strength)"},
+    SOFTNESS: {"default": 1.0, "min": 0.0, "soft_max": 4.0,
+               "description": "Multiplies every sun's angle: softer or sharper shadows (no effect on hard, "
+                              "angle 0 suns)"},
+    ROTATION_OFFSET: {"default": 0.0, "subtype": "ANGLE",
+                      "description": f"Turns the lamps and the world's HDRI together about the world Z axis "
+                                     f"(through the Mapping node '{OFFSET_NODE}')"},
+}
+
+
+@dataclass(frozen=True)
+class RigStatus:
+    """What a rig follows now: ``problem`` says why it does not ("" when it does), ``note``
+    what it cannot follow even then ("" when nothing); ``soft`` whether Softness has suns to soften."""
+
+    rig: object
+    problem: str
+    note: str
+    soft: bool
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """How a rig follows a world probe."""
+
+    offset_node: object  # the add-on's offset Mapping node at the world side of the chain, or None
+    followed: tuple  # (LookupStage, FollowingTurn) the rig turns with, outermost first
+    fixed: tuple  # LookupStages it cannot follow, innermost first
+    fixed_matrix: np.ndarray  # their product (identity when there are none)
+
+
+def build_rig(scene, collection, probe, light_set):
+    """Hang the lamps just made from ``light_set`` from a new rig that follows ``probe``'s world;
+    a previous rig is replaced and its controls are kept."""
+    previous = find_rig(collection)
+    controls = {name: float(previous[name]) if previous is not None and name in previous else spec["default"]
+                for name, spec in CONTROLS.items()}
+    remove_rig(collection)
+    plan = _plan(probe)
+    offset_node = plan.offset_node
+    if offset_node is None:
+        offset_node = _insert_offset_node(probe.direction_input)
+        controls[ROTATION_OFFSET] = 0.0
+    else:
+        controls[ROTATION_OFFSET] = -offset_node.inputs["Rotation"].default_value[2]
+    rig = _new_empty(RIG_NAME, collection, "PLAIN_AXES", 1.0)
+    for name, value in controls.items():
+        rig[name] = value
+        rig.id_properties_ui(name).update(**CONTROLS[name])
+    rig.rotation_euler = (0.0, 0.0, controls[ROTATION_OFFSET])
+    _drive(rig, "rotation_euler", 2, "offset", {"offset": _own(rig, ROTATION_OFFSET)})
+    _drive(offset_node.inputs["Rotation"], "default_value", 2, "-offset", {"offset": _own(rig, ROTATION_OFFSET)})
+    leaf = rig
+    for place, (stage, turn) in enumerate(plan.followed):
+        leaf = _stage_empty(stage, turn, place, leaf, collection, probe.world)
+    bg_strength = float(probe.strength_holder.struct.default_value)
+    strength = _target(probe.strength_holder, probe.world)
+    for lamp, light in zip(constellation_lamps(collection), light_set.lights):
+        lamp.parent = leaf
+        lamp.rotation_quaternion = Vector(rig_local_direction(light.direction, probe.lookup_matrix,
+                                                              plan.fixed_matrix)).to_track_quat("Z", "Y")
+        _drive(lamp.data, "energy", None, f"strength * {light.strength / bg_strength!r} * intensity",
+               {"strength": strength, "intensity": _own(rig, INTENSITY)})
+        if lamp.data.angle > 0.0:
+            _drive(lamp.data, "angle", None, f"min({lamp.data.angle!r} * softness, {math.pi!r})",
+                   {"softness": _own(rig, SOFTNESS)})
+    rig[IMAGE_KEY] = probe.image
+    rig[RIG_KEY] = json.dumps({"image": _image_signature(probe.image), "weight": probe.strength / bg_strength,
+                               "turns": [_turn_record(turn) for _, turn in plan.followed],
+                               "fixed_matrix": plan.fixed_matrix.tolist(),
+                               "fixed_stages": [stage.node.name for stage in plan.fixed],
+                               "soft": any(lamp.data.angle > 0.0 for lamp in constellation_lamps(collection))})
+    return rig
+
+
+def find_rig(collection):
+    """The top Empty of a constellation's rig, or None."""
+    return next(iter(constellation_objects(collection, RIG_KEY)), None) if collection is not None else None
+
+
+def remove_rig(collection):
+    """Remove the rig's Empties and the drivers it gave the lamps (which are left without a
+    parent, to be removed or placed by the caller); returns whether there was a rig."""
+    empties = constellation_objects(collection, RIG_KEY) + constellation_objects(collection, STAGE_KEY)
+    lamps = constellation_lamps(collection)
+    for lamp in lamps:
+        _remove_drivers(lamp.data, ("energy", "angle"))
+    for empty in empties:
+        bpy.data.objects.remove(empty)
+    return bool(empties)
+
+
+def remove_rotation_offset(world):
+    """Take the rig's nodes out of ``world``'s node trees, relinking what they were inserted
+    between; returns whether there were any."""
+    removed = False
+    for tree in _world_trees(world):
+        for node in [node for node in tree.nodes if OWNED_NODE_KEY in node]:
+            if node[OWNED_NODE_KEY] == "offset":
+                _drop_offset_driver(node)
+                feeding = [link.from_socket for link in node.inputs["Vector"].links
+                           if OWNED_NODE_KEY not in link.from_node]
+                targets = [link.to_socket for link in node.outputs["Vector"].links]
+                tree.nodes.remove(node)
+                for source in feeding:
+                    for target in targets:
+                        tree.links.new(source, target)
+            else:
+                tree.nodes.remove(node)
+            removed = True
+    return removed
+
+
+def bake_rig(scene, depsgraph):
+    """Turn the scene's rigged constellation into plain lamps as they are now (no drivers, no
+    rig); the offset node keeps its current turn. Returns the number of lamps baked."""
+    collection = find_constellation(scene)
+    lamps = constellation_lamps(collection) if collection is not None else []
+    now = [(lamp, lamp.evaluated_get(depsgraph)) for lamp in lamps]
+    now = [(lamp, _world_direction(evaluated), evaluated.data.energy, evaluated.data.angle) for lamp, evaluated in now]
+    remove_rig(collection)
+    for lamp, direction, energy, angle in now:
+        lamp.data.energy, lamp.data.angle = energy, angle
+        lamp.parent = None
+        lamp.matrix_parent_inverse = Matrix.Identity(4)
+        lamp.location, lamp.scale = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
+        lamp.rotation_quaternion = direction.to_track_quat("Z", "Y")
+    world = constellation_world(scene)
+    for tree in _world_trees(world):
+        for node in tree.nodes:
+            if node.get(OWNED_NODE_KEY) == "offset":
+                _drop_offset_driver(node)
+    return len(now)
+
+
+def rig_status(scene):
+    """The RigStatus of the scene's rig, or None when its constellation has no rig."""
+    collection = find_constellation(scene)
+    rig = find_rig(collection)
+    if rig is None:
+        return None
+    record = json.loads(rig[RIG_KEY])
+    note = (f"'{record['fixed_stages'][-1]}' has a non-uniform Scale: the lights follow only the turns outside it"
+            if record["fixed_stages"] else "")
+    return RigStatus(rig, _world_problem(scene, rig, record), note, record["soft"])
+
+
+def _world_problem(scene, rig, record):
+    """Why the rig no longer follows its world ("" when it does)."""
+    world = constellation_world(scene)
+    if world is None:
+        return "The world these lights were made from is gone"
+    if scene.world != world:
+        now = f"'{scene.world.name}'" if scene.world is not None else "none"
+        return f"The scene's world is now {now}; these lights follow '{world.name}'"
+    try:
+        probe = find_world_probe(world)
+    except ProbeError as error:
+        return str(error)
+    return _stage_problem(rig, record, probe, _plan(probe), constellation_lamps(rig[OWNER_KEY]))
+
+
+def light_list_now(scene, depsgraph):
+    """The constellation's light-list document as its lamps are at the current frame: their
+    directions, strengths and angles (a rig turns and dims them), and the lookup rotation and
+    strength scale that go with them. None without a constellation. Lamps the user deleted
+    are left out."""
+    document = constellation_document(scene)
+    if document is None:
+        return None
+    collection = find_constellation(scene)
+    lamps = {lamp[LAMP_KEY]: lamp.evaluated_get(depsgraph) for lamp in constellation_lamps(collection)}
+    lights = []
+    for index, light in enumerate(document["lights"]):
+        lamp = lamps.get(index)
+        if lamp is not None:
+            color = [float(c) for c in lamp.data.color]
+            lights.append({**light, "direction": list(_world_direction(lamp)),
+                           "rgb": [lamp.data.energy * c for c in color], "strength": lamp.data.energy,
+                           "color": color, "angle": lamp.data.angle})
+    made_strength = sum(light["strength"] for light in document["lights"])
+    total_rgb = np.sum([light["rgb"] for light in lights], axis=0) if lights else np.zeros(3)
+    document.update(count=len(lights), lights=lights, total_rgb=[float(c) for c in total_rgb],
+                    strength_scale=document["strength_scale"] * float(luminance(total_rgb)) / made_strength)
+    rig = find_rig(collection)
+    if rig is not None:
+        made_lookup = np.asarray(document["blender"]["lookup_matrix"])
+        lookup = rig_lookup_matrix(np.array(_innermost(rig).evaluated_get(depsgraph).matrix_world.to_3x3()),
+                                   json.loads(rig[RIG_KEY])["fixed_matrix"])
+        lookup *= np.cbrt(abs(np.linalg.det(made_lookup)) / abs(np.linalg.det(lookup)))
+        document["rotation_euler_deg"] = list(rotation_euler_degrees(lookup))
+        document["blender"]["lookup_matrix"] = lookup.tolist()
+    return document
+
+
+def _plan(probe):
+    """Which of ``probe``'s stages a rig turns with and which it keeps fixed."""
+    stages = list(probe.stages)
+    offset_node = None
+    if _is_offset_node(stages[-1].node) and np.allclose(
+            stages[-1].matrix, euler_matrix((0.0, 0.0, stages[-1].rotation[2])), atol=1e-7):
+        offset_node = stages.pop().node
+    turns = [following_turn(stage.vector_type, stage.scale, stage.axis_matrix) for stage in stages]
+    first_followed = max((i + 1 for i, turn in enumerate(turns) if turn is None), default=0)
+    fixed = tuple(stages[:first_followed])
+    fixed_matrix = np.eye(3)
+    for stage in fixed:
+        fixed_matrix = fixed_matrix @ stage.matrix
+    followed = tuple(reversed(list(zip(stages[first_followed:], turns[first_followed:]))))
+    return _Plan(offset_node, followed, fixed, fixed_matrix)
+
+
+def _stage_problem(rig, record, probe, plan, lamps):
+    """Why the rig no longer follows ``probe``, its world as it is now ("" when it does)."""
+    if probe.image != rig.get(IMAGE_KEY) or _image_signature(probe.image) != record["image"]:
+        return f"Image '{probe.image.name}' has changed since these lights were made"
+    if plan.offset_node is None:
+        return f"The Mapping node '{OFFSET_NODE}' (the Rotation Offset) is no longer at the world side of the HDRI"
+    stage_empties = _stage_empties(rig)
+    if ([_turn_record(turn) for _, turn in plan.followed] != record["turns"]
+            or [stage.node.name for stage in plan.fixed] != record["fixed_stages"]
+            or len(stage_empties) != len(plan.followed)
+            or any(_driver_targets(empty, "rotation_euler") != [_target(h, probe.world) for h in stage.rotation_holders]
+                   for empty, (stage, _) in zip(stage_empties, plan.followed))):
+        return "The world's Mapping nodes have changed since these lights were made"
+    strength = _target(probe.strength_holder, probe.world)
+    if (not math.isclose(probe.strength, record["weight"] * float(probe.strength_holder.struct.default_value),
+                         rel_tol=1e-6)
+            or any(_driver_targets(lamp.data, "energy")[:1] != [strength] for lamp in lamps)):
+        return "The Background strength or the Mix factors on the way to it have changed"
+    leaf = _innermost(rig)
+    stray = next((lamp for lamp in lamps if lamp.parent != leaf), None)
+    if stray is not None:
+        return f"'{stray.name}' no longer hangs from the rig"
+    if not same_direction_map(np.array(leaf.matrix_world.to_3x3()),
+                              np.linalg.inv(probe.lookup_matrix) @ np.asarray(record["fixed_matrix"])):
+        return "The lamps no longer match the world's rotation"
+    return ""
+
+
+def _stage_empties(rig):
+    """The Empties under the rig, outermost first."""
+    return sorted(constellation_objects(rig[OWNER_KEY], STAGE_KEY), key=lambda empty: empty[STAGE_KEY])
+
+
+def _innermost(rig):
+    stages = _stage_empties(rig)
+    return stages[-1] if stages else rig
+
+
+def _stage_empty(stage, turn, place, parent, collection, world):
+    """The Empty that turns as the inverse of ``stage``, under ``parent``."""
+    label = f"{stage.node.name} texture mapping" if stage.node.type == "TEX_ENVIRONMENT" else stage.node.name
+    empty = _new_empty(f"{RIG_NAME}: {label}", collection, "ARROWS", 0.5)
+    empty[STAGE_KEY] = place
+    empty.parent = parent
+    empty.matrix_parent_inverse = Matrix(turn.before).to_4x4()
+    empty.scale = turn.scale
+    empty.rotation_mode = turn.rotation_mode
+    empty.rotation_euler = [turn.sign * angle for angle in stage.rotation]
+    for axis, holder in enumerate(stage.rotation_holders):
+        _drive(empty, "rotation_euler", axis, "rotation" if turn.sign > 0 else "-rotation",
+               {"rotation": _target(holder, world)})
+    return empty
+
+
+def _new_empty(name, collection, display, size):
+    empty = bpy.data.objects.new(name, None)
+    empty.empty_display_type, empty.empty_display_size = display, size
+    empty[OWNER_KEY] = collection
+    collection.objects.link(empty)
+    return empty
+
+
+def _insert_offset_node(direction_input):
+    """A POINT Mapping node (turned by the rig's Rotation Offset) just before the socket where
+    the world direction enters the lookup; a Texture Coordinate node feeds it where nothing did."""
+    tree, consumer = direction_input.id_data, direction_input.node
+    feeding = [link for link in direction_input.links if link.is_valid and not link.is_muted]
+    if feeding:
+        source = feeding[0].from_socket
+    else:
+        coordinates = tree.nodes.new("ShaderNodeTexCoord")
+        coordinates.location = (consumer.location.x - 450, consumer.location.y)
+        coordinates[OWNED_NODE_KEY] = "coordinates"
+        source = coordinates.outputs["Generated"]
+    node = tree.nodes.new("ShaderNodeMapping")
+    node.name = node.label = OFFSET_NODE
+    node.vector_type = "POINT"
+    node.location = (consumer.location.x - 220, consumer.location.y - 60)
+    node[OWNED_NODE_KEY] = "offset"
+    if tree.animation_data is None:
+        tree.animation_data_create()
+        node[MADE_ANIMATION_KEY] = True
+    tree.links.new(source, node.inputs["Vector"])
+    tree.links.new(node.outputs["Vector"], direction_input)
+    return node
+
+
+def _drop_offset_driver(node):
+    tree = node.id_data
+    node.inputs["Rotation"].driver_remove("default_value", 2)
+    if node.get(MADE_ANIMATION_KEY) and tree.animation_data is not None and _is_empty(tree.animation_data):
+        tree.animation_data_clear()
+    node.pop(MADE_ANIMATION_KEY, None)
+
+
+def _is_offset_node(node):
+    return node.get(OWNED_NODE_KEY) == "offset"
+
+
+def _world_trees(world):
+    """The world's node tree and every node group inside it."""
+    trees, pending = [], [world.node_tree] if world is not None and world.node_tree is not None else []
+    while pending:
+        tree = pending.pop()
+        if tree not in trees:
+            trees.append(tree)
+            pending.extend(node.node_tree for node in tree.nodes if node.type == "GROUP" and node.node_tree)
+    return trees
+
+
+def _drive(struct, prop, index, expression, variables):
+    """A simple-expression driver on ``struct``'s ``prop`` (component ``index``) reading
+    ``variables``: name -> (id_type, ID, data path). It replaces any driver already there
+    (the offset node keeps its place across re-runs, its driver is made anew)."""
+    where = (prop,) if index is None else (prop, index)
+    struct.driver_remove(*where)
+    fcurve = struct.driver_add(*where)
+    driver = fcurve.driver
+    driver.type = "SCRIPTED"
+    for name, (id_type, owner, path) in variables.items():
+        variable = driver.variables.new()
+        variable.name, variable.type = name, "SINGLE_PROP"
+        target = variable.targets[0]
+        target.id_type, target.id, target.data_path = id_type, owner, path
+    driver.expression = expression
+
+
+def _own(rig, name):
+    return "OBJECT", rig, f'["{name}"]'
+
+
+def _target(holder, world):
+    """(id_type, ID, data path) of a world_probe ValueHolder, for a driver variable."""
+    path = f"{holder.struct.path_from_id()}.{holder.path}" + ("" if holder.index is None else f"[{holder.index}]")
+    tree = holder.struct.id_data
+    if tree.is_embedded_data:  # the world's own tree cannot be a driver target: go through the world
+        return "WORLD", world, f"node_tree.{path}"
+    return "NODETREE", tree, path
+
+
+def _driver_targets(struct, prop):
+    """(id_type, ID, data path) of the first variable of each driver on ``struct``'s ``prop``."""
+    animation = struct.id_data.animation_data
+    if animation is None:
+        return []
+    path = struct.path_from_id(prop)
+    targets = []
+    for fcurve in sorted(animation.drivers, key=lambda fcurve: fcurve.array_index):
+        if fcurve.data_path == path and fcurve.driver.variables:
+            target = fcurve.driver.variables[0].targets[0]
+            targets.append((target.id_type, target.id, target.data_path))
+    return targets
+
+
+def _remove_drivers(struct, props):
+    for prop in props:
+        struct.driver_remove(prop)
+    if struct.animation_data is not None and _is_empty(struct.animation_data):
+        struct.animation_data_clear()
+
+
+def _is_empty(animation_data):
+    return animation_data.action is None and not animation_data.drivers and not animation_data.nla_tracks
+
+
+def _turn_record(turn):
+    return [turn.rotation_mode, turn.sign, [list(row) for row in turn.before], list(turn.scale)]
+
+
+def _image_signature(image):
+    """What tells a changed image apart: its source, file (and the file's size and time) and size."""
+    signature = [image.source, image.filepath, list(image.size), image.packed_file is not None]
+    path = bpy.path.abspath(image.filepath, library=image.library)
+    if image.source == "FILE" and image.packed_file is None and os.path.isfile(path):
+        stat = os.stat(path)
+        signature += [stat.st_size, stat.st_mtime_ns]
+    return signature
+
+
+def _world_direction(lamp):
+    """Where a sun lamp's light comes from: its +Z axis in world space."""
+    return (lamp.matrix_world.to_3x3() @ Vector((0.0, 0.0, 1.0))).normalized()
