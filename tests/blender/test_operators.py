@@ -148,9 +148,10 @@ def test_export_writes_the_light_list(empty_file, bundled_probe, tmp_path):
     expected = core_lights(path, 16)
     assert document["count"] == 16 and document["source"]["path"] == os.path.normpath(path)
     assert document["blender"]["reader"] == "OpenEXR"
-    np.testing.assert_allclose(document["total_rgb"], expected.total_rgb, rtol=1e-9)
+    # the lamps as they are: Blender keeps their energies and rotations in single precision
+    np.testing.assert_allclose(document["total_rgb"], expected.total_rgb, rtol=1e-6)
     np.testing.assert_allclose([light["direction"] for light in document["lights"]],
-                               [light.direction for light in expected.lights], atol=1e-12)
+                               [light.direction for light in expected.lights], atol=1e-6)
 
 
 def test_variance_method_and_irradiance_error_reach_the_export(empty_file, bundled_probe, tmp_path):

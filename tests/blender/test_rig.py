@@ -21,6 +21,7 @@ from addon.blender.panels import draw_rig
 from addon.blender.rig import INTENSITY, OFFSET_NODE, RIG_NAME, ROTATION_OFFSET, SOFTNESS, find_rig, rig_status
 from addon.blender.world_probe import find_world_probe
 from addon.core.extract import extract_lights
+from addon.core.light_list import read_light_list
 from addon.core.mapping import world_radiance
 from addon.core.probe import prepare_radiance
 
@@ -454,6 +455,31 @@ def test_bake_leaves_plain_lamps_as_they_are_now(empty_file):
     world.node_tree.nodes.remove(world.node_tree.nodes["Texture Coordinate"])
     world.node_tree.animation_data_clear()
     assert world_tree_snapshot(world) == before
+
+
+def test_export_writes_the_lights_of_the_current_frame(empty_file, tmp_path):
+    rgb = probe_rgb()
+    world, texture, background = environment_world(empty_file, generated_image("probe", rgb))
+    rotation, strength = add_mapping(world, texture).inputs["Rotation"], background.inputs["Strength"]
+    for frame, angles, value in ((1, (0.2, 0.1, 0.0), 1.0), (50, (-1.0, 0.9, 2.4), 4.0)):
+        rotation.default_value, strength.default_value = angles, value
+        rotation.keyframe_insert("default_value", frame=frame)
+        strength.keyframe_insert("default_value", frame=frame)
+    empty_file.frame_set(1)
+    bpy.ops.world.median_cut_lights(count=COUNT)
+    empty_file.frame_set(25)
+    target = tmp_path / "lights.json"
+    assert bpy.ops.world.median_cut_lights_export(filepath=str(target)) == {"FINISHED"}
+    document = read_light_list(target)
+    lights = core_lights(rgb)
+    np.testing.assert_allclose([light["direction"] for light in document["lights"]],
+                               under(euler(rotation.default_value), image_directions(rgb)), atol=1e-6)
+    np.testing.assert_allclose([light["strength"] for light in document["lights"]],
+                               [strength.default_value * light.strength for light in lights], rtol=1e-6)
+    np.testing.assert_allclose(document["total_rgb"], np.sum([light["rgb"] for light in document["lights"]], axis=0))
+    assert document["strength_scale"] == pytest.approx(strength.default_value, rel=1e-6)
+    np.testing.assert_allclose(euler(np.radians(document["rotation_euler_deg"])), euler(rotation.default_value),
+                               atol=1e-6)
 
 
 def _changed_image(scene, world, texture):

@@ -5,7 +5,7 @@ from bpy.props import StringProperty
 from bpy_extras.io_utils import ExportHelper
 
 from ...core.light_list import write_json_atomically
-from ..lamps import constellation_document
+from ..rig import light_list_now
 
 
 class WORLD_OT_median_cut_lights_export(bpy.types.Operator, ExportHelper):
@@ -23,7 +23,7 @@ class WORLD_OT_median_cut_lights_export(bpy.types.Operator, ExportHelper):
         return context.scene is not None
 
     def execute(self, context):
-        document = constellation_document(context.scene)
+        document = light_list_now(context.scene, context.evaluated_depsgraph_get())
         if document is None:
             self.report({"ERROR"}, "This scene has no Median Cut Lights to export: create them first")
             return {"CANCELLED"}
