@@ -252,8 +252,9 @@ def test_failed_rerun_keeps_the_previous_constellation(empty_file, bundled_probe
 
 
 def test_create_and_clear_are_single_undo_steps():
-    # The bpy module has no undo stack (ed.undo's poll fails without a real window), so this
-    # checks the declaration that makes one Ctrl+Z in Blender remove everything an operator did.
+    # The declaration that makes one Ctrl+Z remove everything an operator did; test_rig.py undoes
+    # and redoes Create Lights for real (the bpy module's undo stack needs an undo_push first, and
+    # the operator called with undo=True as the UI calls it).
     for operator in (WORLD_OT_median_cut_lights, WORLD_OT_median_cut_lights_clear):
         assert {"REGISTER", "UNDO"} <= operator.bl_options
 
