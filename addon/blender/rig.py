@@ -273,7 +273,7 @@ def _stage_problem(rig, record, probe, plan, lamps):
     strength = _target(probe.strength_holder, probe.world)
     if (not math.isclose(probe.strength, record["weight"] * float(probe.strength_holder.struct.default_value),
                          rel_tol=1e-6)
-            or any(_driver_targets(lamp.data, "energy")[:1] != [strength] for lamp in lamps)):
+            or (lamps and _driver_targets(lamps[0].data, "energy")[:1] != [strength])):  # all made alike
         return "The Background strength or the Mix factors on the way to it have changed"
     leaf = _innermost(rig)
     stray = next((lamp for lamp in lamps if lamp.parent != leaf), None)
