@@ -12,7 +12,9 @@ from .worlds import add_mapping, environment_world
 
 
 def lamps(scene):
-    return sorted(bpy.data.collections[COLLECTION_NAME].objects, key=lambda obj: obj[LAMP_KEY])
+    bpy.context.view_layer.update()  # the rig's drivers turn the lamps
+    return sorted((obj for obj in bpy.data.collections[COLLECTION_NAME].objects if LAMP_KEY in obj),
+                  key=lambda obj: obj[LAMP_KEY])
 
 
 def pixel_directions(height, width):
