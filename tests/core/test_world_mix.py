@@ -1,0 +1,168 @@
+"""Several lat-long maps as one world map (addon/core/world_mix.py)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from addon.core.probe import ProbeError
+from addon.core.sphere import euler_xyz_matrix
+from addon.core.world_mix import INTERPOLATIONS, MapSource, mix_world_maps, sample_lat_long
+
+from .invariants import exact_total
+
+angles = st.floats(-180.0, 180.0, allow_nan=False)
+rotations = st.tuples(angles, angles, angles)
+weights = st.floats(0.05, 20.0)
+
+
+def cycles_texel_lookup(radiance, direction, interpolation):
+    """One lookup written straight from Cycles' CPU kernel (image.h), on the image as Cycles
+    stores it (bottom row first) with u, v from the verified equirectangular mapping."""
+    image = radiance[::-1]
+    height, width = image.shape[:2]
+    x, y, z = np.asarray(direction, float) / np.linalg.norm(direction)
+    u = 0.5 - math.atan2(y, x) / (2 * math.pi)
+    v = 0.5 + math.asin(z) / math.pi
+    if interpolation == "Closest":
+        return image[math.floor(v * height) % height, math.floor(u * width) % width]
+    fx, fy = u * width - 0.5, v * height - 0.5
+    ix, iy = math.floor(fx), math.floor(fy)
+    tx, ty = fx - ix, fy - iy
+    if interpolation == "Linear":
+        taps_x, taps_y = [(ix, 1 - tx), (ix + 1, tx)], [(iy, 1 - ty), (iy + 1, ty)]
+    else:
+        def spline(t):  # Cycles' SET_CUBIC_SPLINE_WEIGHTS, in its own Horner form
+            return [(((-1 / 6) * t + 0.5) * t - 0.5) * t + 1 / 6, ((0.5 * t - 1) * t) * t + 2 / 3,
+                    ((-0.5 * t + 0.5) * t + 0.5) * t + 1 / 6, (1 / 6) * t * t * t]
+        taps_x = [(ix + k - 1, w) for k, w in enumerate(spline(tx))]
+        taps_y = [(iy + k - 1, w) for k, w in enumerate(spline(ty))]
+    return sum(wy * wx * image[row % height, column % width].astype(float)
+               for row, wy in taps_y for column, wx in taps_x)
+
+
+def random_image(seed, height, width=None):
+    return np.random.default_rng(seed).random((height, width or 2 * height, 3), dtype=np.float32) * 4.0
+
+
+def dipole_image(axis, height):
+    """Radiance 1 + 0.9 (axis . d) at every pixel centre: its irradiance is known in closed form."""
+    width = 2 * height
+    theta = np.pi * (np.arange(height) + 0.5) / height
+    phi = np.pi - 2 * np.pi * (np.arange(width) + 0.5) / width
+    directions = np.stack([np.sin(theta)[:, None] * np.cos(phi), np.sin(theta)[:, None] * np.sin(phi),
+                           np.cos(theta)[:, None] * np.ones(width)], axis=2)
+    return np.repeat((1.0 + 0.9 * directions @ axis)[:, :, None], 3, axis=2).astype(np.float32)
+
+
+def discrete_irradiance(radiance, lookup_matrix, normal):
+    """sum L * dw * max(0, n . w) over the pixels of a map with the given lookup, brute force."""
+    height, width = radiance.shape[:2]
+    total = 0.0
+    for i in range(height):
+        theta = math.pi * (i + 0.5) / height
+        solid_angle = (2 * math.pi / width) * (math.pi / height) * math.sin(theta)
+        for j in range(width):
+            phi = math.pi - 2 * math.pi * (j + 0.5) / width
+            image_direction = np.array([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi),
+                                        math.cos(theta)])
+            world = np.linalg.solve(lookup_matrix, image_direction)
+            world /= np.linalg.norm(world)
+            total += float(radiance[i, j, 1]) * solid_angle * max(0.0, float(normal @ world))
+    return total
+
+
+@pytest.mark.parametrize("interpolation", INTERPOLATIONS)
+def test_sampling_matches_cycles_texel_lookup(interpolation):
+    image = random_image(1, 5, 12)  # odd sizes catch an off-by-one in either axis
+    directions = np.random.default_rng(2).normal(size=(200, 3))
+    got = sample_lat_long(image, directions, interpolation)
+    expected = np.array([cycles_texel_lookup(image, d, interpolation) for d in directions])
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9)
+
+
+def test_one_map_is_passed_through_untouched():
+    image = random_image(3, 8)
+    lookup = euler_xyz_matrix((10.0, 20.0, 30.0))
+    world = mix_world_maps([MapSource(image, 2.5, lookup, "Cubic")])
+    assert world.radiance is image and world.strength_scale == 2.5
+    np.testing.assert_array_equal(world.lookup_matrix, lookup)
+
+
+def test_maps_on_one_grid_and_lookup_add_pixel_for_pixel():
+    first, second = random_image(4, 8), random_image(5, 8)
+    lookup = euler_xyz_matrix((0.0, 0.0, 90.0))
+    world = mix_world_maps([MapSource(first, 0.25, lookup), MapSource(second, 0.75, lookup)], (0.1, 0.2, 0.3))
+    np.testing.assert_allclose(world.radiance, 0.25 * first + 0.75 * second + np.float32([0.1, 0.2, 0.3]),
+                               rtol=1e-6)
+    np.testing.assert_array_equal(world.lookup_matrix, lookup)
+    assert world.strength_scale == 1.0
+
+
+@pytest.mark.parametrize("interpolation", INTERPOLATIONS)
+def test_a_smaller_uniform_map_stays_uniform_and_keeps_its_energy(interpolation):
+    large, small = random_image(6, 16), np.full((4, 8, 3), 0.5, np.float32)
+    world = mix_world_maps([MapSource(large, 1.0), MapSource(small, 2.0, interpolation=interpolation)])
+    assert world.radiance.shape == large.shape
+    added = world.radiance - large
+    # the same light as the 4 x 8 map's own sum L * dw (4 rows overcount the sphere by 2.6 %, 16 rows by 0.16 %)
+    level = 1.0 * exact_total(np.ones((4, 8, 1)))[0] / exact_total(np.ones((16, 32, 1)))[0]
+    np.testing.assert_allclose(added, level, rtol=1e-5)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 2 ** 16), st.integers(2, 8), rotations, weights,
+                          st.sampled_from(INTERPOLATIONS)), min_size=2, max_size=3),
+       st.tuples(*[st.floats(0.0, 2.0)] * 3))
+def test_energy_is_the_weighted_sum_of_the_maps_energies(maps, constant):
+    sources = [MapSource(random_image(seed, height), weight, euler_xyz_matrix(rotation), interpolation)
+               for seed, height, rotation, weight, interpolation in maps]
+    world = mix_world_maps(sources, constant)
+    height, width = world.radiance.shape[:2]
+    assert height * width == max(source.radiance.shape[0] * source.radiance.shape[1] for source in sources)
+    expected = sum(source.weight * exact_total(source.radiance) for source in sources)
+    expected = expected + np.asarray(constant) * exact_total(np.ones((height, width, 1)))
+    np.testing.assert_allclose(exact_total(world.radiance), expected, rtol=1e-5)
+
+
+def test_energy_of_a_stretched_lookup_is_what_the_world_sees():
+    # Scale (1, 1, 2) squeezes the map toward the equator: the world sees less of its poles.
+    image = random_image(7, 16)
+    stretched = np.diag([1.0, 1.0, 2.0])
+    world = mix_world_maps([MapSource(image, 1.0, stretched), MapSource(random_image(8, 16), 1.0)])
+    alone = mix_world_maps([MapSource(image, 1.0, stretched)])  # solid-angle weighted, no resampling
+    expected = exact_total(alone.radiance) + exact_total(random_image(8, 16))
+    np.testing.assert_allclose(exact_total(world.radiance), expected, rtol=1e-5)
+
+
+@settings(max_examples=15, deadline=None)
+@given(rotations, rotations, weights, weights, st.sampled_from(INTERPOLATIONS))
+def test_each_map_is_seen_through_its_own_lookup(first_rotation, second_rotation, first_weight, second_weight,
+                                                 interpolation):
+    # Radiance 1 + 0.9 a.d seen through a rotation R has irradiance pi + 0.6 pi (R^T a).n.
+    first_axis, second_axis = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.6, 0.8])
+    first_lookup, second_lookup = euler_xyz_matrix(first_rotation), euler_xyz_matrix(second_rotation)
+    world = mix_world_maps([MapSource(dipole_image(first_axis, 24), first_weight, first_lookup, interpolation),
+                            MapSource(dipole_image(second_axis, 16), second_weight, second_lookup, interpolation)])
+    for normal in np.eye(3):
+        expected = (first_weight * (np.pi + 0.6 * np.pi * (first_lookup.T @ first_axis) @ normal)
+                    + second_weight * (np.pi + 0.6 * np.pi * (second_lookup.T @ second_axis) @ normal))
+        got = world.strength_scale * discrete_irradiance(world.radiance, world.lookup_matrix, normal)
+        assert got == pytest.approx(expected, rel=0.02)  # a wrong turn is off by tens of %
+
+
+@pytest.mark.parametrize("source, constant, message", [
+    (MapSource(np.ones((4, 8, 3), np.float32), float("nan")), (0, 0, 0), "weight of probe 1.*positive finite"),
+    (MapSource(np.ones((4, 8, 3), np.float32), 0.0), (0, 0, 0), "weight of probe 1.*positive finite"),
+    (MapSource(np.ones((4, 8, 3), np.float32), -1.0), (0, 0, 0), "weight of probe 1"),
+    (MapSource(np.ones((4, 8, 3), np.float32), 1.0, np.full((3, 3), np.inf)), (0, 0, 0), "finite invertible"),
+    (MapSource(np.ones((4, 8, 3), np.float32), 1.0, np.zeros((3, 3))), (0, 0, 0), "finite invertible"),
+    (MapSource(np.ones((4, 8, 3), np.float32), 1.0, interpolation="Sharp"), (0, 0, 0), "unknown interpolation"),
+    (MapSource(np.ones((4, 8, 3), np.float32), 1.0), (float("inf"), 0, 0), "uniform colour"),
+    (MapSource(np.ones((4, 8, 3), np.float32), 1.0), (-1, 0, 0), "uniform colour"),
+])
+def test_bad_maps_are_refused(source, constant, message):
+    with pytest.raises(ProbeError, match=message):
+        mix_world_maps([source, source], constant)
