@@ -25,11 +25,22 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
         raise ProbeError(f"light count must be between 1 and {height * width} (the pixel count), got {count}")
     if method not in METHODS:
         raise ProbeError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    if not np.all(np.isfinite(rotation_euler_deg)):
+        raise ProbeError(f"the rotation {tuple(rotation_euler_deg)} must be finite numbers of degrees")
+    if not (np.isfinite(strength_scale) and strength_scale > 0.0):
+        raise ProbeError(f"the strength must be a positive finite number, got {strength_scale}")
     if lookup_matrix is None:
         lookup_matrix = euler_xyz_matrix(rotation_euler_deg)
+    lookup_matrix = np.asarray(lookup_matrix, np.float64)
+    if not np.all(np.isfinite(lookup_matrix)) or np.linalg.det(lookup_matrix) == 0.0:
+        raise ProbeError("the lookup matrix must be finite and invertible")
     energy_map = EnergyMap(radiance)
     regions = METHODS[method](energy_map, count)
-    lights = region_lights(radiance, regions, np.asarray(lookup_matrix, np.float64), strength_scale)
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused just below, in one line
+        lights = region_lights(radiance, regions, lookup_matrix, strength_scale)
+    if not all(np.all(np.isfinite(light.rgb)) for light in lights):
+        raise ProbeError(f"strength {strength_scale:g} makes the lights' irradiance overflow to infinity; "
+                         "use a smaller strength")
     return LightSet(lights=lights, width=width, height=height, method=method,
                     strength_scale=float(strength_scale),
                     rotation_euler_deg=tuple(float(a) for a in rotation_euler_deg))

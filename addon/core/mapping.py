@@ -29,6 +29,10 @@ def vector_transform_matrix(vector_type, location, rotation, scale, name="Mappin
     is not a linear map of directions (a location on POINT/TEXTURE, a zero scale)."""
     if vector_type not in VECTOR_TYPES:
         raise ProbeError(f"{name}: unknown vector type {vector_type!r}")
+    for label, values in (("Location", location), ("Rotation", rotation), ("Scale", scale)):
+        if not np.all(np.isfinite(np.asarray(values, np.float64))):
+            raise ProbeError(f"{name}: {label} ({', '.join(f'{float(c):g}' for c in values)}) is not a finite "
+                             "number in every component")
     if vector_type in ("POINT", "TEXTURE") and any(float(c) != 0.0 for c in location):
         raise ProbeError(
             f"{name}: a non-zero Location ({', '.join(f'{float(c):g}' for c in location)}) moves the "

@@ -51,6 +51,16 @@ def test_location_on_point_or_texture_is_refused(vector_type):
         vector_transform_matrix(vector_type, (0.0, 0.1, 0.0), ZERO, (1, 1, 1), name="Mapping")
 
 
+@pytest.mark.parametrize("location, rotation, scale, what", [
+    (ZERO, (float("nan"), 0.0, 0.0), (1, 1, 1), "Rotation"),
+    (ZERO, ZERO, (1.0, float("inf"), 1.0), "Scale"),
+    ((float("nan"), 0.0, 0.0), ZERO, (1, 1, 1), "Location"),
+])
+def test_non_finite_values_are_refused(location, rotation, scale, what):
+    with pytest.raises(ProbeError, match=f"Mapping 'M': {what} .* is not a finite number"):
+        vector_transform_matrix("VECTOR", location, rotation, scale, name="Mapping 'M'")
+
+
 def test_zero_scale_and_unknown_type_are_refused():
     with pytest.raises(ProbeError, match="zero Scale"):
         vector_transform_matrix("VECTOR", ZERO, ZERO, (1, 0, 1))

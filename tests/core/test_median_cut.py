@@ -138,3 +138,18 @@ def test_count_outside_the_pixel_range_is_refused():
         with pytest.raises(ValueError, match="between 1 and 8"):
             extract_lights(radiance, count)
     assert len(extract_lights(radiance, 8).lights) == 8
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"rotation_euler_deg": (float("nan"), 0.0, 0.0)}, "rotation .* must be finite"),
+    ({"lookup_matrix": np.full((3, 3), np.nan)}, "lookup matrix must be finite and invertible"),
+    ({"lookup_matrix": np.zeros((3, 3))}, "lookup matrix must be finite and invertible"),
+    ({"strength_scale": 0.0}, "strength must be a positive finite number, got 0.0"),
+    ({"strength_scale": float("nan")}, "strength must be a positive finite number, got nan"),
+    ({"strength_scale": float("inf")}, "strength must be a positive finite number, got inf"),
+    ({"strength_scale": 1e308}, "overflow to infinity"),
+])
+def test_numbers_that_would_give_non_finite_lights_are_refused(options, message):
+    radiance = np.full((4, 8, 3), 1e3, np.float32)
+    with pytest.raises(ValueError, match=message):
+        extract_lights(radiance, 4, **options)
