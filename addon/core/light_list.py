@@ -37,12 +37,17 @@ def light_list_document(light_set, source_path, source_sha256, extra=None):
 
 def write_json_atomically(path, document):
     """Write ``document`` to ``path`` through a temporary file in the same folder, then rename,
-    so readers never see a half-written file and a failure leaves nothing behind."""
-    write_bytes_atomically(path, (json.dumps(document, indent=1) + "\n").encode())
+    so readers never see a half-written file and a failure leaves nothing behind. NaN and
+    infinity are refused (ValueError): they are not JSON, and no reader could use them."""
+    write_bytes_atomically(path, (json.dumps(document, indent=1, allow_nan=False) + "\n").encode())
 
 
 def write_bytes_atomically(path, data):
     path = os.fspath(path)
+    if os.path.exists(path) and not os.path.isfile(path):  # a device or pipe such as /dev/null: never replace it
+        with open(path, "wb") as stream:
+            stream.write(data)
+        return
     folder = os.path.dirname(os.path.abspath(path))
     handle, temporary = tempfile.mkstemp(prefix=".tmp-", dir=folder)
     try:
