@@ -2,14 +2,18 @@
 
 import json
 import os
+import stat
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
 
+from addon.core.probe_file import read_probe_pixels
 from addon.core.sphere import euler_xyz_matrix
 from tests.conftest import REPO
+from tests.core.invariants import exact_total
 from tests.exr_files import write_exr
 
 LIGHT_KEYS = {"direction", "rgb", "strength", "color", "solid_angle", "angle", "region", "centroid_px"}
@@ -132,3 +136,120 @@ def test_help_explains_the_options():
     assert result.returncode == 0
     for option in ("--count", "--overlay", "--rotation", "--strength", "--force-aspect", "bundled:NAME"):
         assert option in result.stdout
+
+
+def one_error_line(result):
+    assert result.returncode == 1, result.stdout + result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("case, message", [
+    ("output_is_probe", "is the probe"),
+    ("overlay_is_probe", "is the probe"),
+    ("overlay_is_output", "are the same file"),
+    ("output_spelled_otherwise", "is the probe"),
+    ("output_symlink_to_probe", "is the probe"),
+    ("output_hard_link_to_probe", "is the probe"),
+    ("output_through_linked_folder", "is the probe"),
+    ("overlay_symlink_to_output", "are the same file"),
+    ("output_is_second_probe", "is the probe"),
+])
+def test_no_output_may_overwrite_a_probe_or_another_output(tmp_path, probe, case, message):
+    second = write_exr(tmp_path / "second.exr", np.ones((32, 64, 3)))
+    output, overlay, probes = tmp_path / "lights.json", None, [probe]
+    if case == "output_is_probe":
+        output = probe
+    elif case == "overlay_is_probe":
+        overlay = probe
+    elif case == "overlay_is_output":
+        overlay = output
+    elif case == "output_spelled_otherwise":
+        output = os.path.join(tmp_path, ".", "..", tmp_path.name, "probe.exr")
+    elif case == "output_symlink_to_probe":
+        output = tmp_path / "link.json"
+        output.symlink_to(probe)
+    elif case == "output_hard_link_to_probe":
+        output = tmp_path / "hard.json"
+        os.link(probe, output)
+    elif case == "output_through_linked_folder":
+        (tmp_path / "alias").symlink_to(tmp_path)
+        output = tmp_path / "alias" / "probe.exr"
+    elif case == "overlay_symlink_to_output":
+        overlay = tmp_path / "regions.png"
+        overlay.symlink_to(output)  # dangling until -o is written
+    elif case == "output_is_second_probe":
+        probes, output = [probe, second], second
+    before = {name: (tmp_path / name).read_bytes() for name in ("probe.exr", "second.exr")}
+    listing = sorted(os.listdir(tmp_path))
+    result = run_cli("extract", *probes, "-n", 4, "-o", output, *(["--overlay", overlay] if overlay else []))
+    assert message in one_error_line(result)
+    assert {name: (tmp_path / name).read_bytes() for name in before} == before
+    assert sorted(os.listdir(tmp_path)) == listing
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--rotation", "nan", "0", "0"], "argument --rotation: 'nan' is not a finite number"),
+    (["--rotation", "0", "inf", "0"], "argument --rotation: 'inf' is not a finite number"),
+    (["--strength", "inf"], "argument --strength: 'inf' is not a finite number"),
+    (["--strength", "nan"], "argument --strength: 'nan' is not a finite number"),
+    (["--strength", "0"], "argument --strength: '0' is not a positive number"),
+    (["--strength", "-2"], "argument --strength: '-2' is not a positive number"),
+    (["--weights", "nan"], "argument --weights: 'nan' is not a finite number"),
+    (["-n", "x"], "argument -n/--count: invalid int value: 'x'"),
+    (["-n", "4.5"], "argument -n/--count: invalid int value: '4.5'"),
+])
+def test_bad_numbers_are_one_line_before_anything_is_read(tmp_path, probe, arguments, message):
+    output = tmp_path / "lights.json"
+    result = run_cli("extract", probe, "-n", 4, "-o", output, *arguments)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"python -m addon extract: error: {message}"), result.stderr
+    assert not output.exists()
+
+
+def test_an_overflowing_strength_is_refused_and_json_never_holds_infinity(tmp_path, probe):
+    output = tmp_path / "lights.json"
+    assert "overflow" in one_error_line(run_cli("extract", probe, "-n", 4, "-o", output, "--strength", "1e308"))
+    assert not output.exists()
+
+
+def test_a_missing_argument_still_shows_the_usage(tmp_path, probe):
+    result = run_cli("extract", probe)
+    assert result.returncode == 2
+    assert result.stderr.startswith("usage: python -m addon extract") and "required: -o/--output" in result.stderr
+    result = run_cli("extract", probe, "-o", tmp_path / "l.json", "-n")
+    assert result.returncode == 2 and "usage:" in result.stderr and "expected one argument" in result.stderr
+
+
+def test_several_probes_are_lit_together_with_their_weights(tmp_path, probe):
+    small = np.random.default_rng(9).random((16, 32, 3), dtype=np.float32)
+    small[2, 5] = (90.0, 10.0, 10.0)
+    second = write_exr(tmp_path / "small.exr", small)
+    first_total, second_total = (exact_total(read_probe_pixels(path)) for path in (probe, second))
+    output = tmp_path / "mixed.json"
+    result = run_cli("extract", probe, second, "--weights", 0.25, 3, "--rotation", 0, 0, 90, "--strength", 2,
+                     "-n", 16, "-o", output, "--overlay", tmp_path / "mixed.png")
+    assert result.returncode == 0, result.stderr
+    assert "0.25 x" in result.stdout and "3 x" in result.stdout
+    document = json.loads(output.read_text())
+    assert document["source"]["path"] == probe and (document["source"]["width"], document["source"]["height"]) == (64, 32)
+    assert [(s["path"], s["weight"], s["width"]) for s in document["sources"]] == [(probe, 0.25, 64), (second, 3, 32)]
+    assert document["rotation_euler_deg"] == [0, 0, 90] and document["count"] == 16
+    np.testing.assert_allclose(document["total_rgb"], 2 * (0.25 * first_total + 3 * second_total), rtol=1e-5)
+    mismatch = run_cli("extract", probe, second, "--weights", 1, "-n", 4, "-o", tmp_path / "x.json")
+    assert "--weights: 1 weight(s) for 2 probe(s)" in one_error_line(mismatch)
+
+
+def test_a_pipe_or_device_output_is_written_into_not_replaced(tmp_path, probe):
+    pipe = tmp_path / "pipe"
+    os.mkfifo(pipe)
+    received = []
+    reader = threading.Thread(target=lambda: received.append(pipe.read_bytes()))
+    reader.start()
+    result = run_cli("extract", probe, "-n", 4, "-o", pipe)
+    reader.join(timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert stat.S_ISFIFO(os.stat(pipe).st_mode)
+    assert json.loads(received[0])["count"] == 4
