@@ -1,17 +1,24 @@
-"""Finding the HDRI that lights a world the way Cycles sees it.
+"""Finding the HDRIs that light a world the way Cycles sees it.
 
 From the active World Output the shader is followed through reroutes, muted nodes, node
-groups and Mix/Add Shaders to a Background node, and from its Color to an Environment
-Texture with an image. Along the way the Background strength (times a constant Mix factor)
-and every Mapping node and the texture's own texture mapping are collected into the
-lookup matrix of the core. Anything the lights could not reproduce is a ProbeError whose
-message names the node to change.
+groups and Mix/Add Shaders to every Background node, and from each one's Color to an
+Environment Texture with an image or to a fixed colour. What lights the scene is what
+non-camera rays see, so a Mix factor is evaluated for a diffuse ray: fixed values, Value
+nodes, Light Path ray types (Is Diffuse Ray 1, Is Camera Ray 0, ...) and Math nodes of them
+(a Light Path split then picks the branch lighting takes, and that choice is reported).
+Along the way each Background's strength times the Mix weights, and every Mapping node and
+the texture's own texture mapping (collected into the lookup matrix of the core), are kept
+per HDRI. The Mix Shader that world_visibility puts in front of the output is looked
+through. Anything the lights could not reproduce is a ProbeError whose message names the
+node to change.
 """
 
 import functools
 import hashlib
+import math
+import operator
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import bpy
 import numpy as np
@@ -20,24 +27,58 @@ from ..core.mapping import axis_mapping_matrix, vector_transform_matrix
 from ..core.probe import ProbeError, prepare_radiance
 from ..core.probe_file import EXR_MAGIC, file_sha256, read_exr
 from ..core.srgb import srgb_to_linear
+from .world_visibility import added_node_names
 
 # Colour-space names under which Blender's default OCIO configuration stores values unchanged
 # (the scene-linear space); other spaces are read through image.pixels, which Blender converts.
 SCENE_LINEAR_SPACES = frozenset({"Linear Rec.709", "Linear", "scene_linear"})
 # World texture coordinates that are the view direction (with no object set).
 DIRECTION_COORDINATES = frozenset({"Generated", "Object"})
+# Light Path outputs as a diffuse ray that reaches the world sees them; the others (ray length,
+# depths) change from ray to ray.
+DIFFUSE_RAY = {"Is Camera Ray": 0.0, "Is Shadow Ray": 0.0, "Is Diffuse Ray": 1.0, "Is Glossy Ray": 0.0,
+               "Is Singular Ray": 0.0, "Is Reflection Ray": 1.0, "Is Transmission Ray": 0.0,
+               "Is Volume Scatter Ray": 0.0}
+
+
+def _power(base, exponent):
+    """Cycles' safe_powf: 0 for a negative base with a fractional exponent (infinity where it overflows)."""
+    if base < 0.0 and exponent != math.floor(exponent):
+        return 0.0
+    try:
+        return math.pow(base, exponent)
+    except (ValueError, OverflowError):
+        return math.inf
+
+
+# Math node operations with fixed inputs, as Cycles computes them (svm_math_util.h): their arity and value.
+MATH = {"ADD": (2, operator.add), "SUBTRACT": (2, operator.sub), "MULTIPLY": (2, operator.mul),
+        "DIVIDE": (2, lambda a, b: a / b if b != 0.0 else 0.0),
+        "MULTIPLY_ADD": (3, lambda a, b, c: a * b + c),
+        "POWER": (2, _power),
+        "MINIMUM": (2, min), "MAXIMUM": (2, max), "LESS_THAN": (2, lambda a, b: float(a < b)),
+        "GREATER_THAN": (2, lambda a, b: float(a > b)), "ABSOLUTE": (1, abs)}
 
 
 @dataclass(frozen=True)
-class WorldProbe:
-    """Where a world's lighting comes from."""
+class WorldHdri:
+    """One Environment Texture Background of a world."""
 
-    world: bpy.types.World
     background: bpy.types.Node
     texture: bpy.types.Node  # the Environment Texture
     image: bpy.types.Image
     lookup_matrix: np.ndarray  # 3 x 3, world direction -> image lookup direction
     strength: float  # Background strength times the Mix Shader weights on the way
+
+
+@dataclass(frozen=True)
+class WorldProbe:
+    """Where a world's lighting comes from: one or more HDRIs plus a uniform colour."""
+
+    world: bpy.types.World
+    hdris: tuple  # WorldHdri, in the order the tree is read (a Mix Shader's first shader first)
+    constant_rgb: tuple = (0.0, 0.0, 0.0)  # radiance of fixed-colour Backgrounds, strengths and weights applied
+    branches: tuple = ()  # one line per Light Path split followed: which branch diffuse rays take
 
 
 @dataclass(frozen=True)
@@ -68,16 +109,37 @@ def find_world_probe(world):
     output = tree.get_output_node("CYCLES")
     if output is None:
         raise ProbeError(f"World '{world.name}' has no active World Output node")
-    seen = []
-    for background, groups, weight in _backgrounds(output.inputs["Surface"], (), 1.0):
+    walk = _Walk(added_node_names(world))
+    hdris, constant, seen, unlit = [], np.zeros(3), [], []
+    for background, groups, weight in _backgrounds(output.inputs["Surface"], (), 1.0, walk):
+        label = f"Background '{background.name}'"
+        strength = _constant(background.inputs["Strength"], groups, f"{label} Strength")
+        if strength < 0.0:
+            raise ProbeError(f"{label} has Strength {strength:g}: negative light cannot be turned into lamps")
         color = _source(background.inputs["Color"], groups)
         if color.node is not None and color.node.type == "TEX_ENVIRONMENT":
-            return _probe(world, background, color, weight)
-        seen.append(f"Background '{background.name}' gets its color from "
-                    + ("a fixed value" if color.node is None else f"'{color.node.name}' ({color.node.bl_label})"))
+            hdri = _hdri(background, color, strength * weight)
+            (hdris if strength > 0.0 else unlit).append(hdri)
+            continue
+        if color.node is not None and color.node.type != "RGB":
+            raise ProbeError(f"{label} gets its color from '{color.node.name}' ({color.node.bl_label}); only an "
+                             "Environment Texture or a fixed colour can be turned into lights")
+        rgb = np.asarray(_constant(background.inputs["Color"], groups, f"{label} Color")[:3])
+        if np.any(rgb < 0.0):
+            raise ProbeError(f"{label} has a negative Color {tuple(rgb.tolist())}: negative light cannot be "
+                             "turned into lamps")
+        constant += strength * weight * rgb
+        seen.append(f"{label} gets its color from a fixed value")
+    taken = f" (lighting follows {'; '.join(walk.branches)})" if walk.branches else ""
+    if hdris:
+        return WorldProbe(world=world, hdris=tuple(hdris), constant_rgb=tuple(float(c) for c in constant),
+                          branches=tuple(walk.branches))
+    if unlit:
+        raise ProbeError(f"Background '{unlit[0].background.name}' has Strength 0: the world gives no light to "
+                         f"turn into lamps{taken}")
     if not seen:
-        raise ProbeError(f"World '{world.name}': no Background shader is connected to the World Output")
-    raise ProbeError(f"World '{world.name}' has no Environment Texture feeding a Background: "
+        raise ProbeError(f"World '{world.name}': no Background shader is connected to the World Output{taken}")
+    raise ProbeError(f"World '{world.name}' has no Environment Texture feeding a Background{taken}: "
                      + "; ".join(seen))
 
 
@@ -160,7 +222,7 @@ def _sha256(data):
     return hashlib.sha256(data).hexdigest()
 
 
-def _probe(world, background, color, weight):
+def _hdri(background, color, strength):
     texture, groups = color.node, color.groups
     label = f"Environment Texture '{texture.name}'"
     if color.socket.identifier != "Color":
@@ -170,9 +232,8 @@ def _probe(world, background, color, weight):
     if texture.projection != "EQUIRECTANGULAR":
         raise ProbeError(f"{label} uses the {texture.projection.replace('_', ' ').title()} projection; "
                          "only Equirectangular world images can be turned into lights")
-    strength = _constant(background.inputs["Strength"], groups, f"Background '{background.name}' Strength")
-    return WorldProbe(world=world, background=background, texture=texture, image=texture.image,
-                      lookup_matrix=_lookup_matrix(texture, groups), strength=float(strength) * weight)
+    return WorldHdri(background=background, texture=texture, image=texture.image,
+                     lookup_matrix=_lookup_matrix(texture, groups), strength=float(strength))
 
 
 def _lookup_matrix(texture, groups):
@@ -203,49 +264,94 @@ def _lookup_matrix(texture, groups):
                              "flat colour")
         return matrix
     node = vector.node
-    if node.type == "TEX_COORD" and vector.socket.identifier in DIRECTION_COORDINATES and node.object is None:
-        return matrix
+    if node.type == "TEX_COORD" and vector.socket.identifier in DIRECTION_COORDINATES:
+        if node.object is None:
+            return matrix
+        raise ProbeError(f"Environment Texture '{texture.name}': its vector comes from '{node.name}' "
+                         f"({node.bl_label} {vector.socket.name}) with object '{node.object.name}' set, which "
+                         "moves the lookup off the world's centre; clear the node's Object field")
     raise ProbeError(f"Environment Texture '{texture.name}': its vector comes from '{node.name}' "
-                     f"({node.bl_label} {vector.socket.name}); only Mapping nodes and Texture Coordinate "
-                     "Generated/Object can be followed")
+                     f"({node.bl_label} {vector.socket.name}); only Mapping nodes and a Texture Coordinate's "
+                     "Generated output (or Object with no object set) can be followed")
 
 
-def _backgrounds(socket, groups, weight):
-    """(Background node, groups, weight) of every Background mixed into a shader socket,
-    in the order a reader scans the tree: a Mix Shader's first shader first. A Mix factor
-    that is linked (a Light Path trick) gives each branch weight 1."""
+@dataclass
+class _Walk:
+    """What a walk of the shader tree skips (this add-on's own nodes) and what it chose."""
+
+    added_nodes: set
+    branches: list = field(default_factory=list)
+
+
+def _backgrounds(socket, groups, weight, walk):
+    """(Background node, groups, weight) of every Background mixed into a shader socket as a
+    diffuse ray sees them, in the order a reader scans the tree: a Mix Shader's first shader first."""
     source = _source(socket, groups)
     node = source.node
     if node is None:
         return
     if node.type == "BACKGROUND":
         yield node, source.groups, weight
+    elif node.type == "MIX_SHADER" and node.name in walk.added_nodes:  # Hide World: the user's shader is second
+        yield from _backgrounds(node.inputs[2], source.groups, weight, walk)
     elif node.type == "MIX_SHADER":
-        factor_source = _source(node.inputs[0], source.groups)
-        if factor_source.node is None:
-            factor = min(max(float(factor_source.socket.default_value), 0.0), 1.0)
-            weights = (1.0 - factor, factor)
-        else:
-            weights = (1.0, 1.0)
-        for shader, branch_weight in zip(node.inputs[1:3], weights):
+        factor, by_ray = _diffuse_ray_value(node.inputs[0], source.groups, f"Mix Shader '{node.name}' Fac")
+        factor = min(max(factor, 0.0), 1.0)
+        if by_ray:
+            walk.branches.append(f"Mix Shader '{node.name}': "
+                                 + ("its first Shader" if factor == 0.0 else "its second Shader" if factor == 1.0
+                                    else f"{1.0 - factor:g} of its first and {factor:g} of its second Shader")
+                                 + " for diffuse rays")
+        for shader, branch_weight in zip(node.inputs[1:3], (1.0 - factor, factor)):
             if branch_weight > 0.0:
-                yield from _backgrounds(shader, source.groups, weight * branch_weight)
+                yield from _backgrounds(shader, source.groups, weight * branch_weight, walk)
     elif node.type == "ADD_SHADER":
         for shader in node.inputs[0:2]:
-            yield from _backgrounds(shader, source.groups, weight)
+            yield from _backgrounds(shader, source.groups, weight, walk)
+    else:
+        raise ProbeError(f"'{node.name}' ({node.bl_label}) feeds the world's shader; only Background shaders, "
+                         "joined by Mix and Add Shaders, can be turned into lights")
+
+
+def _diffuse_ray_value(socket, groups, label):
+    """(value a diffuse ray sees at a float input, whether a Light Path decided it)."""
+    source = _source(socket, groups)
+    node = source.node
+    if node is None or node.type == "VALUE":
+        return _constant(socket, groups, label), False
+    if node.type == "LIGHT_PATH":
+        if source.socket.identifier not in DIFFUSE_RAY:
+            raise ProbeError(f"{label} comes from Light Path '{node.name}' {source.socket.name}, which changes from "
+                             "ray to ray; only its Is ... Ray outputs can be followed")
+        return DIFFUSE_RAY[source.socket.identifier], True
+    if node.type == "MATH" and node.operation in MATH:
+        arity, function = MATH[node.operation]
+        values = [_diffuse_ray_value(node.inputs[k], source.groups, label) for k in range(arity)]
+        value = function(*(v for v, _ in values))
+        if node.use_clamp:
+            value = min(max(value, 0.0), 1.0)
+        if not math.isfinite(value):
+            raise ProbeError(f"{label}: Math '{node.name}' gives {value} for a diffuse ray")
+        return float(value), any(by_ray for _, by_ray in values)
+    raise ProbeError(f"{label} is driven by '{node.name}' ({node.bl_label}); only fixed values, Value nodes, "
+                     "Light Path ray types and Math nodes of them can be followed")
 
 
 def _constant(socket, groups, label):
-    """The fixed value of an input socket (followed through reroutes, groups and Value nodes)."""
+    """The fixed value of an input socket (followed through reroutes, groups, Value and RGB nodes);
+    NaN and infinity are refused."""
     source = _source(socket, groups)
     if source.node is None:
         value = source.socket.default_value
-    elif source.node.type == "VALUE":
+    elif source.node.type in ("VALUE", "RGB"):
         value = source.node.outputs[0].default_value
     else:
         raise ProbeError(f"{label} is driven by '{source.node.name}' ({source.node.bl_label}); "
                          "only fixed values can be turned into lights")
-    return float(value) if isinstance(value, float) else tuple(float(c) for c in value)
+    value = float(value) if isinstance(value, float) else tuple(float(c) for c in value)
+    if not all(math.isfinite(c) for c in (value if isinstance(value, tuple) else (value,))):
+        raise ProbeError(f"{label} is {value}: only finite numbers can be turned into lights")
+    return value
 
 
 def _source(socket, groups):

@@ -63,6 +63,11 @@ def restore_world_lighting(world):
     return True
 
 
+def added_node_names(world):
+    """Names of the nodes hide_world_lighting put into ``world``'s tree (none while it is not hidden)."""
+    return set(json.loads(world[RECORD_KEY])["nodes"]) if is_world_lighting_hidden(world) else set()
+
+
 def is_world_lighting_hidden(world):
     return world is not None and RECORD_KEY in world
 

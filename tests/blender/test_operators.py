@@ -7,18 +7,20 @@ import numpy as np
 import pytest
 from mathutils import Vector
 
-from addon.blender.lamps import COLLECTION_NAME, LAMP_KEY
+from addon.blender.lamps import COLLECTION_NAME, LAMP_KEY, constellation_document
 from addon.blender.operators import WORLD_OT_median_cut_lights, WORLD_OT_median_cut_lights_clear
 from addon.blender.preview import PREVIEW_IMAGE
 from addon.core.extract import extract_lights
 from addon.core.light_list import read_light_list
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
-from addon.core.sphere import euler_xyz_matrix
+from addon.core.sphere import euler_xyz_matrix, pixel_direction
+from addon.core.world_mix import energy
 
 from tests.exr_files import write_exr
 
-from .worlds import add_mapping, environment_world, generated_image, world_tree_snapshot
+from .worlds import (add_environment_background, add_mapping, environment_world, generated_image, join_shaders,
+                     world_tree_snapshot)
 
 
 def core_lights(path, count, rotation_deg=(0.0, 0.0, 0.0), strength=1.0):
@@ -187,6 +189,82 @@ def test_region_preview_image(empty_file, bundled_probe):
     assert len(bpy.data.images) == 2  # the probe and one preview, reused
 
 
+def lamp_total(scene):
+    return np.sum([np.array(lamp.data.color) * lamp.data.energy for lamp in lamps(scene)], axis=0)
+
+
+def two_hdri_world(scene):
+    """Mix Shader (factor 0.25) of a random 32 x 64 HDRI and a 16 x 32 one, dim but for one bright pixel,
+    seen through a 90 degree Mapping turn about Z at strength 2; the pixels of both."""
+    sky = np.random.default_rng(5).random((32, 64, 3), dtype=np.float32)
+    spot = np.full((16, 32, 3), 0.01, np.float32)
+    spot[5, 10] = (800.0, 700.0, 600.0)
+    world, _, first = environment_world(scene, generated_image("sky", sky))
+    texture, second = add_environment_background(world, generated_image("spot", spot), strength=2.0)
+    add_mapping(world, texture, rotation=(0.0, 0.0, np.pi / 2))
+    mix = join_shaders(world, first, second, factor=0.25)
+    return world, mix, sky, spot
+
+
+def test_two_hdris_become_one_constellation_of_their_weighted_light(empty_file):
+    world, _, sky, spot = two_hdri_world(empty_file)
+    assert bpy.ops.world.median_cut_lights(count=16) == {"FINISHED"}
+    np.testing.assert_allclose(lamp_total(empty_file), 0.75 * energy(sky) + 0.25 * 2.0 * energy(spot), rtol=1e-4)
+    brightest = max(lamps(empty_file), key=lambda lamp: lamp.data.energy)
+    toward = np.array(brightest.matrix_world.to_3x3() @ Vector((0.0, 0.0, 1.0)))
+    expected = euler_xyz_matrix((0.0, 0.0, 90.0)).T @ pixel_direction(10.5, 5.5, 32, 16)  # R^-1 (image direction)
+    # within half of the spot's 11 degree pixel, which Linear interpolation spreads over its neighbours
+    assert toward @ expected > np.cos(np.radians(5.6))
+    document = constellation_document(empty_file)
+    assert document["source"]["width"] == 64 and document["blender"]["image"] == "sky"
+    assert [(s["image"], s["weight"]) for s in document["blender"]["sources"]] == [("sky", 0.75), ("spot", 0.5)]
+
+
+def test_a_light_path_split_is_lit_by_its_diffuse_branch_and_says_so(empty_file, capfd):
+    world, mix, sky, _ = two_hdri_world(empty_file)
+    light_path = world.node_tree.nodes.new("ShaderNodeLightPath")
+    world.node_tree.links.new(light_path.outputs["Is Camera Ray"], mix.inputs["Fac"])
+    capfd.readouterr()
+    bpy.ops.world.median_cut_lights(count=8)
+    report = capfd.readouterr().out
+    assert "Created 8 lights from 'sky' (lighting follows Mix Shader 'Mix Shader': its first Shader for diffuse " \
+           "rays)" in report
+    np.testing.assert_allclose(lamp_total(empty_file), energy(sky), rtol=1e-5)
+    assert constellation_document(empty_file)["blender"]["light_path"] == [
+        "Mix Shader 'Mix Shader': its first Shader for diffuse rays"]
+
+
+def test_an_artists_world_is_restored_exactly_and_reruns_give_the_same_lamps(empty_file):
+    world, mix, _, _ = two_hdri_world(empty_file)
+    light_path = world.node_tree.nodes.new("ShaderNodeLightPath")
+    world.node_tree.links.new(light_path.outputs["Is Diffuse Ray"], mix.inputs["Fac"])
+    plain = world.node_tree.nodes.new("ShaderNodeBackground")
+    plain.inputs["Color"].default_value = (0.1, 0.2, 0.3, 1.0)
+    join_shaders(world, mix, plain, "ShaderNodeAddShader")
+    before = world_tree_snapshot(world)
+    bpy.ops.world.median_cut_lights(count=8)
+    first_total = lamp_total(empty_file)
+    bpy.ops.world.median_cut_lights(count=8, keep_glossy=True)  # read through the world's own Hide World mix
+    np.testing.assert_allclose(lamp_total(empty_file), first_total, rtol=1e-6)
+    bpy.ops.world.median_cut_lights_clear()
+    assert world_tree_snapshot(world) == before
+
+
+def _nan_strength(scene, tmp_path):
+    environment_world(scene, generated_image("grey", np.ones((16, 32, 3), np.float32)), strength=float("nan"))
+
+
+def _nan_mapping_rotation(scene, tmp_path):
+    world, texture, _ = environment_world(scene, generated_image("grey", np.ones((16, 32, 3), np.float32)))
+    add_mapping(world, texture, rotation=(0.0, float("nan"), 0.0))
+
+
+def _texture_driven_mix(scene, tmp_path):
+    world, mix, _, _ = two_hdri_world(scene)
+    noise = world.node_tree.nodes.new("ShaderNodeTexNoise")
+    world.node_tree.links.new(noise.outputs["Fac"], mix.inputs["Fac"])
+
+
 def _black(scene, tmp_path):
     environment_world(scene, generated_image("black", np.zeros((16, 32, 3), np.float32)))
 
@@ -224,6 +302,9 @@ def _small_probe(scene, tmp_path):
     (_zero_strength, 8, "Strength 0"),
     (_small_probe, 0, "between 1 and 512"),
     (_small_probe, 513, "between 1 and 512"),
+    (_nan_strength, 8, "Strength is nan"),
+    (_nan_mapping_rotation, 8, "Rotation is \\(0.0, nan, 0.0\\)"),
+    (_texture_driven_mix, 8, "Fac is driven by 'Noise Texture'"),
 ])
 def test_errors_leave_the_scene_as_it_was(empty_file, tmp_path, setup, count, message):
     setup(empty_file, tmp_path)

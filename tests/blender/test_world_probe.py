@@ -13,7 +13,9 @@ from addon.core.srgb import srgb_to_linear
 
 from tests.exr_files import write_exr
 
-from .worlds import add_mapping, environment_world, generated_image, new_world
+from addon.blender.world_visibility import hide_world_lighting
+
+from .worlds import add_environment_background, add_mapping, environment_world, generated_image, join_shaders, new_world
 
 GRADIENT = np.linspace(0.0, 1.0, 16 * 32 * 3, dtype=np.float32).reshape(16, 32, 3)
 
@@ -21,9 +23,11 @@ GRADIENT = np.linspace(0.0, 1.0, 16 * 32 * 3, dtype=np.float32).reshape(16, 32, 
 def test_plain_environment_world(empty_file):
     world, texture, _ = environment_world(empty_file, generated_image("probe", GRADIENT), strength=2.5)
     probe = find_world_probe(world)
-    assert probe.texture == texture and probe.image == texture.image
-    assert probe.strength == pytest.approx(2.5)
-    np.testing.assert_array_equal(probe.lookup_matrix, np.eye(3))
+    [hdri] = probe.hdris
+    assert hdri.texture == texture and hdri.image == texture.image
+    assert hdri.strength == pytest.approx(2.5)
+    np.testing.assert_array_equal(hdri.lookup_matrix, np.eye(3))
+    assert probe.constant_rgb == (0.0, 0.0, 0.0) and probe.branches == ()
 
 
 def test_follows_reroutes_node_groups_and_mix_shaders(empty_file):
@@ -41,17 +45,19 @@ def test_follows_reroutes_node_groups_and_mix_shaders(empty_file):
     tree.links.new(reroute.outputs[0], group_node.inputs[0])
     tree.links.new(group_node.outputs[0], background.inputs["Color"])
     plain = tree.nodes.new("ShaderNodeBackground")  # a flat colour mixed in
+    plain.inputs["Color"].default_value = (0.2, 0.4, 0.6, 1.0)
+    plain.inputs["Strength"].default_value = 3.0
     mix = tree.nodes.new("ShaderNodeMixShader")
     mix.inputs["Fac"].default_value = 0.25
-    tree.links.new(plain.outputs[0], mix.inputs[1])
-    tree.links.new(background.outputs[0], mix.inputs[2])
+    tree.links.new(background.outputs[0], mix.inputs[1])
+    tree.links.new(plain.outputs[0], mix.inputs[2])
     tree.links.new(mix.outputs[0], tree.nodes["World Output"].inputs["Surface"])
     probe = find_world_probe(world)
-    assert probe.texture == texture
-    assert probe.strength == pytest.approx(2.0 * 0.25)  # the Mix factor weights the HDRI's branch
-    light_path = tree.nodes.new("ShaderNodeLightPath")  # the "camera sees a plain colour" trick
-    tree.links.new(light_path.outputs["Is Camera Ray"], mix.inputs["Fac"])
-    assert find_world_probe(world).strength == pytest.approx(2.0)
+    [hdri] = probe.hdris
+    assert hdri.texture == texture
+    assert hdri.strength == pytest.approx(2.0 * 0.75)  # the Mix factor weights the HDRI's branch
+    np.testing.assert_allclose(probe.constant_rgb, 0.25 * 3.0 * np.array([0.2, 0.4, 0.6]), rtol=1e-6)
+    assert probe.branches == ()
 
 
 def test_mapping_node_and_texture_mapping_compose_into_the_lookup(empty_file):
@@ -60,7 +66,7 @@ def test_mapping_node_and_texture_mapping_compose_into_the_lookup(empty_file):
     add_mapping(world, texture, rotation=node_rotation, scale=(2.0, 2.0, 2.0))
     texture.texture_mapping.rotation = own_rotation
     expected = euler_xyz_matrix(np.degrees(own_rotation)) @ (2.0 * euler_xyz_matrix(np.degrees(node_rotation)))
-    np.testing.assert_allclose(find_world_probe(world).lookup_matrix, expected, atol=1e-6)
+    np.testing.assert_allclose(find_world_probe(world).hdris[0].lookup_matrix, expected, atol=1e-6)
 
 
 def _no_world(scene):
@@ -119,6 +125,84 @@ def _driven_strength(scene):
     return world
 
 
+def _texture_coordinate_object(scene):
+    world, texture, _ = environment_world(scene, generated_image("probe", GRADIENT))
+    mapping = add_mapping(world, texture)
+    coordinates = mapping.inputs["Vector"].links[0].from_node
+    world.node_tree.links.new(coordinates.outputs["Object"], mapping.inputs["Vector"])
+    coordinates.object = bpy.data.objects.new("Turntable", None)
+    return world
+
+
+def _nan_strength(scene):
+    return environment_world(scene, generated_image("probe", GRADIENT), strength=float("nan"))[0]
+
+
+def _nan_mapping_rotation(scene):
+    world, texture, _ = environment_world(scene, generated_image("probe", GRADIENT))
+    add_mapping(world, texture, rotation=(float("nan"), 0.0, 0.0))
+    return world
+
+
+def _nan_texture_mapping_scale(scene):
+    world, texture, _ = environment_world(scene, generated_image("probe", GRADIENT))
+    texture.texture_mapping.scale = (1.0, float("nan"), 1.0)  # Blender clamps an infinity to 3.4e38
+    return world
+
+
+def _two_hdris(scene):
+    world, _, background = environment_world(scene, generated_image("first", GRADIENT))
+    _, other = add_environment_background(world, generated_image("second", GRADIENT))
+    return world, background, join_shaders(world, background, other), other
+
+
+def _nan_mix_factor(scene):
+    world, _, mix, _ = _two_hdris(scene)
+    mix.inputs["Fac"].default_value = float("nan")
+    return world
+
+
+def _texture_driven_factor(scene):
+    world, _, mix, _ = _two_hdris(scene)
+    noise = world.node_tree.nodes.new("ShaderNodeTexNoise")
+    world.node_tree.links.new(noise.outputs["Fac"], mix.inputs["Fac"])
+    return world
+
+
+def _ray_length_factor(scene):
+    world, _, mix, _ = _two_hdris(scene)
+    light_path = world.node_tree.nodes.new("ShaderNodeLightPath")
+    world.node_tree.links.new(light_path.outputs["Ray Length"], mix.inputs["Fac"])
+    return world
+
+
+def _sky_in_a_mix(scene):
+    world, _, _, other = _two_hdris(scene)
+    sky = world.node_tree.nodes.new("ShaderNodeTexSky")
+    world.node_tree.links.new(sky.outputs["Color"], other.inputs["Color"])
+    return world
+
+
+def _emission_in_a_mix(scene):
+    world, _, mix, _ = _two_hdris(scene)
+    emission = world.node_tree.nodes.new("ShaderNodeEmission")
+    world.node_tree.links.new(emission.outputs[0], mix.inputs[2])
+    return world
+
+
+def _negative_strength(scene):
+    return environment_world(scene, generated_image("probe", GRADIENT), strength=-1.0)[0]
+
+
+def _camera_branch_only_has_the_hdri(scene):
+    world, _, mix, other = _two_hdris(scene)
+    plain = world.node_tree.nodes.new("ShaderNodeBackground")
+    world.node_tree.links.new(plain.outputs[0], mix.inputs[1])  # what lights: a flat colour
+    light_path = world.node_tree.nodes.new("ShaderNodeLightPath")
+    world.node_tree.links.new(light_path.outputs["Is Camera Ray"], mix.inputs["Fac"])
+    return world
+
+
 @pytest.mark.parametrize("make_world, message", [
     (_no_world, "has no world"),
     (_world_without_nodes, "does not use nodes" if bpy.app.version < (5, 0, 0) else "no active World Output"),
@@ -129,11 +213,103 @@ def _driven_strength(scene):
     (_mapping_location, "non-zero Location"),
     (_mapping_without_vector, "nothing connected to its Vector"),
     (_driven_strength, "Strength is driven by"),
+    (_texture_coordinate_object, "with object 'Turntable' set.*clear the node's Object field"),
+    (_nan_strength, "Background 'Background' Strength is nan: only finite numbers"),
+    (_nan_mapping_rotation, "Mapping 'Mapping' Rotation is \\(nan, 0.0, 0.0\\): only finite numbers"),
+    (_nan_texture_mapping_scale, "texture mapping: Scale \\(1, nan, 1\\) is not a finite number"),
+    (_nan_mix_factor, "Mix Shader 'Mix Shader' Fac is nan"),
+    (_texture_driven_factor, "Mix Shader 'Mix Shader' Fac is driven by 'Noise Texture'"),
+    (_ray_length_factor, "Light Path 'Light Path' Ray Length, which changes from ray to ray"),
+    (_sky_in_a_mix, "Background 'Background.001' gets its color from 'Sky Texture'"),
+    (_emission_in_a_mix, "'Emission' \\(Emission\\) feeds the world's shader"),
+    (_negative_strength, "Strength -1: negative light"),
+    (_camera_branch_only_has_the_hdri,
+     "no Environment Texture feeding a Background \\(lighting follows Mix Shader 'Mix Shader': its first Shader"),
 ])
 def test_worlds_that_cannot_become_lights_are_explained(empty_file, make_world, message):
     world = make_world(empty_file)
     with pytest.raises(ProbeError, match=message):
         find_world_probe(world)
+
+
+def test_the_unsupported_coordinate_message_does_not_offer_what_it_refuses(empty_file):
+    with pytest.raises(ProbeError) as refused:
+        find_world_probe(_texture_coordinate_object(empty_file))
+    assert "Generated/Object" not in str(refused.value)
+
+
+def _split(world, mix, output="Is Camera Ray", operation=None):
+    """Drive ``mix``'s factor by a Light Path output, through a Math node of it when ``operation`` is given."""
+    tree = world.node_tree
+    light_path = tree.nodes.new("ShaderNodeLightPath")
+    factor = light_path.outputs[output]
+    if operation is not None:
+        math_node = tree.nodes.new("ShaderNodeMath")
+        math_node.operation, first, second = operation
+        math_node.inputs[0].default_value, math_node.inputs[1].default_value = first or 0.0, second or 0.0
+        tree.links.new(factor, math_node.inputs[1 if first is not None else 0])
+        if operation[0] == "MAXIMUM":
+            tree.links.new(light_path.outputs["Is Glossy Ray"], math_node.inputs[1])
+        factor = math_node.outputs[0]
+    tree.links.new(factor, mix.inputs["Fac"])
+
+
+@pytest.mark.parametrize("output, operation, lit_by", [
+    ("Is Camera Ray", None, "first"),  # the camera sees the second HDRI, lighting comes from the first
+    ("Is Diffuse Ray", None, "second"),
+    ("Is Glossy Ray", None, "first"),
+    ("Is Reflection Ray", None, "second"),
+    ("Is Camera Ray", ("SUBTRACT", 1.0, None), "second"),  # 1 - Is Camera Ray
+    ("Is Camera Ray", ("MAXIMUM", None, None), "first"),  # max(camera, glossy), as Keep Glossy builds it
+    ("Is Diffuse Ray", ("MULTIPLY", None, 0.25), "both"),
+])
+def test_a_light_path_split_follows_the_branch_diffuse_rays_take(empty_file, output, operation, lit_by):
+    world, first, mix, second = _two_hdris(empty_file)
+    first.inputs["Strength"].default_value, second.inputs["Strength"].default_value = 2.0, 3.0
+    _split(world, mix, output, operation)
+    probe = find_world_probe(world)
+    strengths = {hdri.image.name: hdri.strength for hdri in probe.hdris}
+    expected = {"first": {"first": 2.0}, "second": {"second": 3.0}, "both": {"first": 1.5, "second": 0.75}}[lit_by]
+    assert strengths == pytest.approx(expected)
+    which = {"first": "its first Shader", "second": "its second Shader",
+             "both": "0.75 of its first and 0.25 of its second Shader"}[lit_by]
+    assert probe.branches == (f"Mix Shader 'Mix Shader': {which} for diffuse rays",)
+
+
+def test_mixed_and_added_hdris_keep_their_own_weights_and_mappings(empty_file):
+    world, first, mix, second = _two_hdris(empty_file)
+    mix.inputs["Fac"].default_value = 0.3
+    first.inputs["Strength"].default_value = 2.0
+    second_texture = second.inputs["Color"].links[0].from_node
+    add_mapping(world, second_texture, rotation=(0.0, 0.0, 0.5))
+    third_texture, third = add_environment_background(world, generated_image("third", GRADIENT), strength=4.0)
+    third_texture.interpolation = "Closest"
+    add = join_shaders(world, mix, third, "ShaderNodeAddShader")
+    plain = world.node_tree.nodes.new("ShaderNodeBackground")
+    plain.inputs["Color"].default_value = (0.5, 0.25, 1.0, 1.0)  # overridden by the RGB node below
+    rgb = world.node_tree.nodes.new("ShaderNodeRGB")
+    rgb.outputs[0].default_value = (0.1, 0.2, 0.3, 1.0)
+    world.node_tree.links.new(rgb.outputs[0], plain.inputs["Color"])
+    top = join_shaders(world, add, plain, "ShaderNodeAddShader")
+    assert top.outputs[0].links[0].to_node.name == "World Output"
+    probe = find_world_probe(world)
+    assert [(h.image.name, h.strength, h.texture.interpolation) for h in probe.hdris] == [
+        ("first", pytest.approx(1.4), "Linear"), ("second", pytest.approx(0.3), "Linear"),
+        ("third", pytest.approx(4.0), "Closest")]
+    np.testing.assert_allclose(probe.hdris[1].lookup_matrix, euler_xyz_matrix((0.0, 0.0, np.degrees(0.5))), atol=1e-6)
+    np.testing.assert_array_equal(probe.hdris[0].lookup_matrix, np.eye(3))
+    np.testing.assert_allclose(probe.constant_rgb, (0.1, 0.2, 0.3), rtol=1e-6)
+
+
+def test_the_hide_world_mix_is_looked_through(empty_file):
+    world, first, mix, _ = _two_hdris(empty_file)
+    _split(world, mix)
+    before = find_world_probe(world)
+    for keep_glossy in (False, True):
+        hide_world_lighting(world, keep_glossy=keep_glossy)
+        after = find_world_probe(world)
+        assert [(h.image, h.strength) for h in after.hdris] == [(h.image, h.strength) for h in before.hdris]
+        assert after.branches == before.branches
 
 
 def test_exr_through_openexr_matches_blenders_own_pixels(tmp_path):

@@ -25,6 +25,30 @@ def environment_world(scene, image, strength=1.0):
     return world, texture, background
 
 
+def add_environment_background(world, image, strength=1.0):
+    """Another Environment Texture -> Background pair in ``world``'s tree, connected to nothing."""
+    tree = world.node_tree
+    texture = tree.nodes.new("ShaderNodeTexEnvironment")
+    texture.image = bpy.data.images.load(image) if isinstance(image, str) else image
+    background = tree.nodes.new("ShaderNodeBackground")
+    background.inputs["Strength"].default_value = strength
+    tree.links.new(texture.outputs["Color"], background.inputs["Color"])
+    return texture, background
+
+
+def join_shaders(world, first, second, node_type="ShaderNodeMixShader", factor=0.5):
+    """A Mix (with ``factor``) or Add Shader of two shader nodes, made the World Output's surface."""
+    tree = world.node_tree
+    join = tree.nodes.new(node_type)
+    shaders = [socket for socket in join.inputs if socket.type == "SHADER"]
+    if node_type == "ShaderNodeMixShader":
+        join.inputs["Fac"].default_value = factor
+    tree.links.new(first.outputs[0], shaders[0])
+    tree.links.new(second.outputs[0], shaders[1])
+    tree.links.new(join.outputs[0], tree.nodes["World Output"].inputs["Surface"])
+    return join
+
+
 def add_mapping(world, texture, rotation=(0.0, 0.0, 0.0), scale=(1.0, 1.0, 1.0), vector_type="POINT"):
     """Texture Coordinate (Generated) -> Mapping -> the texture's Vector."""
     tree = world.node_tree
@@ -63,4 +87,6 @@ def world_tree_snapshot(world):
 
 def _socket_value(socket):
     value = getattr(socket, "default_value", None)
-    return tuple(value) if hasattr(value, "__len__") else value
+    values = tuple(value) if hasattr(value, "__len__") else (value,)
+    values = tuple("nan" if isinstance(v, float) and v != v else v for v in values)  # NaN equals itself here
+    return values if hasattr(value, "__len__") else values[0]

@@ -8,8 +8,9 @@ from ...core.color import luminance
 from ...core.extract import extract_lights
 from ...core.irradiance import cached_probe_irradiance, irradiance_error
 from ...core.light_list import light_list_document
-from ...core.mapping import rotation_euler_degrees, world_radiance
+from ...core.mapping import rotation_euler_degrees
 from ...core.probe import ProbeError
+from ...core.world_mix import MapSource, mix_world_maps
 from ..lamps import constellation_world, create_constellation
 from ..preview import show_region_preview
 from ..properties import CORE_METHODS, light_options
@@ -46,24 +47,39 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         try:
             probe = find_world_probe(scene.world)
             progress.update(0.05)
-            pixels = read_probe_pixels(probe.image)
+            pixels = {hdri.image: None for hdri in probe.hdris}  # each image read once, however often it is used
+            for image in pixels:
+                pixels[image] = read_probe_pixels(image)
             progress.update(0.5)
-            radiance = world_radiance(pixels.radiance, probe.lookup_matrix)
-            light_set = _extract(probe, radiance, self.count, CORE_METHODS[self.method])
+            world_map = mix_world_maps([MapSource(pixels[hdri.image].radiance, hdri.strength, hdri.lookup_matrix,
+                                                  hdri.texture.interpolation) for hdri in probe.hdris],
+                                       probe.constant_rgb)
+            light_set = extract_lights(world_map.radiance, self.count, method=CORE_METHODS[self.method],
+                                       rotation_euler_deg=rotation_euler_degrees(world_map.lookup_matrix),
+                                       lookup_matrix=world_map.lookup_matrix, strength_scale=world_map.strength_scale)
             progress.update(0.9)
-            probe_irradiance = cached_probe_irradiance(radiance, key=f"{pixels.sha256}:{radiance.shape}:"
-                                                                      f"{probe.lookup_matrix.tobytes().hex()}")
-            quality = irradiance_error(probe_irradiance, light_set, lookup_matrix=probe.lookup_matrix)
+            probe_irradiance = cached_probe_irradiance(world_map.radiance, key=_irradiance_key(probe, pixels))
+            quality = irradiance_error(probe_irradiance, light_set, lookup_matrix=world_map.lookup_matrix)
         except ProbeError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         finally:
             progress.end()
-        document = light_list_document(light_set, pixels.source_path, pixels.sha256, extra={
-            "irradiance_error": quality,
-            "blender": {"world": probe.world.name, "image": probe.image.name, "reader": pixels.reader,
-                        "lookup_matrix": probe.lookup_matrix.tolist(), "shadow_softness": self.shadow_softness,
-                        "angle_scale": self.angle_scale}})
+        main = next(hdri for hdri in probe.hdris
+                    if pixels[hdri.image].radiance.shape[:2] == world_map.radiance.shape[:2])  # whose grid it is
+        blender = {"world": probe.world.name, "image": main.image.name, "reader": pixels[main.image].reader,
+                   "lookup_matrix": world_map.lookup_matrix.tolist(), "shadow_softness": self.shadow_softness,
+                   "angle_scale": self.angle_scale}
+        if len(probe.hdris) > 1 or any(probe.constant_rgb):
+            blender["sources"] = [{"image": hdri.image.name, "path": pixels[hdri.image].source_path,
+                                   "sha256": pixels[hdri.image].sha256, "weight": hdri.strength,
+                                   "lookup_matrix": hdri.lookup_matrix.tolist(),
+                                   "interpolation": hdri.texture.interpolation} for hdri in probe.hdris]
+            blender["uniform_rgb"] = list(probe.constant_rgb)
+        if probe.branches:
+            blender["light_path"] = list(probe.branches)
+        document = light_list_document(light_set, pixels[main.image].source_path, pixels[main.image].sha256,
+                                       extra={"irradiance_error": quality, "blender": blender})
         previous_world = constellation_world(scene)
         if previous_world is not None and previous_world != probe.world:
             restore_world_lighting(previous_world)  # the scene's world was swapped since the last run
@@ -75,23 +91,30 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         else:
             restore_world_lighting(probe.world)
         if self.preview:
-            show_region_preview(pixels.radiance, light_set)
+            show_region_preview(world_map.radiance, light_set)
         irradiance = float(luminance(light_set.total_rgb))
-        self.report({"INFO"}, f"Created {len(light_set.lights)} lights from '{probe.image.name}' in "
+        self.report({"INFO"}, f"Created {len(light_set.lights)} lights from {_describe(probe)} in "
                               f"{time.perf_counter() - started:.2f} s; total irradiance {irradiance:.4g} W/m²; "
                               f"irradiance error rms {quality['rms']:.2%}, max {quality['max']:.2%}")
         return {"FINISHED"}
 
 
-def _extract(probe, radiance, count, method):
-    """The LightSet of a world probe (``radiance``: its pixels as the world sees them),
-    refusing a world that gives no light."""
-    if probe.strength <= 0.0:
-        raise ProbeError(f"Background '{probe.background.name}' has Strength {probe.strength:g}: "
-                         "the world gives no light to turn into lamps")
-    return extract_lights(radiance, count, method=method,
-                          rotation_euler_deg=rotation_euler_degrees(probe.lookup_matrix),
-                          lookup_matrix=probe.lookup_matrix, strength_scale=probe.strength)
+def _irradiance_key(probe, pixels):
+    """Names the world map's pixels for the irradiance cache: every image, weight, lookup and interpolation."""
+    parts = [f"{pixels[hdri.image].sha256}:{pixels[hdri.image].radiance.shape}:{hdri.strength!r}:"
+             f"{hdri.lookup_matrix.tobytes().hex()}:{hdri.texture.interpolation}" for hdri in probe.hdris]
+    return "|".join(parts + [repr(probe.constant_rgb)])
+
+
+def _describe(probe):
+    """'sky.exr', or 'sky.exr' x 0.5 + 'sun.hdr' x 0.5 + a uniform colour; and the Light Path branches taken."""
+    if len(probe.hdris) == 1 and not any(probe.constant_rgb):
+        what = f"'{probe.hdris[0].image.name}'"
+    else:
+        what = " + ".join([f"'{hdri.image.name}' x {hdri.strength:.3g}" for hdri in probe.hdris]
+                          + ([f"a uniform colour ({', '.join(f'{c:.3g}' for c in probe.constant_rgb)})"]
+                             if any(probe.constant_rgb) else []))
+    return what + (f" (lighting follows {'; '.join(probe.branches)})" if probe.branches else "")
 
 
 class _Progress:
