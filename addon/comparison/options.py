@@ -184,6 +184,8 @@ def check_options(options, default_probe_folder):
         options.scene = os.path.abspath(options.scene)
         if not os.path.isfile(options.scene):
             raise OptionError(f"--scene: no such file: {options.scene}")
+    if not all(math.isfinite(angle) for angle in options.rotation):
+        raise OptionError(f"--rotation: {' '.join(f'{a:g}' for a in options.rotation)} is not three finite angles")
     options.counts = sorted(set(options.counts))
     options.lamp_methods = [m for m in LAMP_METHODS if m in options.lamp_methods]
     options.shadow_softness = [s for s in SHADOW_SOFTNESS if s in options.shadow_softness]

@@ -72,7 +72,7 @@ def page(document):
 
 
 def probe_section(probe, entries, colors):
-    name = os.path.basename(probe["path"])
+    name = probe.get("name") or os.path.basename(probe["path"])  # as much of the path as tells probes apart
     size = f", {probe['width']}&times;{probe['height']}" if "width" in probe else ""
     parts = [f'<h2 id="{esc(probe["label"])}">{esc(name)}</h2>',
              f'<p class="note">{esc(probe["path"])}{size}; all pictures of this probe share one exposure '

@@ -6,6 +6,7 @@ Metrics, PNGs, overlays and the page are derived from the EXRs on every run, so 
 agree with the current reference.
 """
 
+import hashlib
 import json
 import os
 import platform
@@ -24,6 +25,7 @@ from ..core.png import write_png
 from ..core.probe import ProbeError, prepare_radiance
 from ..core.probe_file import file_sha256, read_exr, read_probe_pixels
 from . import imaging, report, scene as blender_scene
+from .folder_lock import FolderInUse, FolderLock
 from .metrics import error_metrics
 from .options import DEFAULT_SCENE, lamp_shadows, shadow_label
 
@@ -36,7 +38,8 @@ IDENTITY = ("probe", "method", "split", "shadow_softness", "angle_scale", "count
 
 class OutFolderError(Exception):
     """--out holds a results.json that this run must not build on: made with other settings
-    (mixing them would make the numbers meaningless) or unreadable."""
+    (mixing them would make the numbers meaningless), unreadable or not ours; or another run
+    is using the folder."""
 
 
 @dataclass(frozen=True)
@@ -58,11 +61,11 @@ class Variant:
     def key(self):
         return tuple(getattr(self, name) for name in IDENTITY)
 
-    def describe(self):
+    def describe(self, probe_name):
         what = self.method
         if self.method == "lamps":
             what = f"{self.count} {self.split} lamps, {shadow_label(self.shadow_softness, self.angle_scale)}"
-        return f"{os.path.basename(self.probe)} {what}, {self.samples} spp"
+        return f"{probe_name} {what}, {self.samples} spp"
 
 
 def entry_key(entry):
@@ -82,19 +85,44 @@ def plan(options):
     return variants
 
 
-def probe_label(probe):
-    """A file-name-safe label from the probe's folder and name: "world-forest", "probulator-grace"."""
-    folder = os.path.basename(os.path.dirname(probe))
-    stem = os.path.splitext(os.path.basename(probe))[0]
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{folder}-{stem}")
+def probe_names(probes):
+    """How tables and progress lines name each probe: its file name, or as much of its path as
+    tells it from the others ("a/probes/sky.hdr" and "b/probes/sky.hdr")."""
+    return {probe: "/".join(tail) for probe, tail in zip(probes, distinguishing_tails(probes, 1))}
 
 
-def output_stem(variant):
+def probe_labels(probes):
+    """A file-name-safe label for each probe, unique even on a case-insensitive file system: its
+    folder and name ("world-forest", "probulator-grace"), with more parent folders where two
+    probes would share one, and a hash of the path where nothing else tells them apart."""
+    stems = [os.path.splitext(probe)[0] for probe in probes]
+    labels = [re.sub(r"[^A-Za-z0-9_.-]+", "_", "-".join(part for part in tail if part))
+              for tail in distinguishing_tails(stems, 2)]
+    folded = [label.lower() for label in labels]
+    return {probe: label + (f"-{hashlib.sha1(probe.encode()).hexdigest()[:8]}" if folded.count(label.lower()) > 1
+                            else "") for probe, label in zip(probes, labels)}
+
+
+def distinguishing_tails(paths, shortest):
+    """The last parts of each path: at least ``shortest``, and as many more as it takes for no
+    other path to end the same way (ignoring case)."""
+    folded = [os.path.normpath(path).lower().split(os.sep) for path in paths]
+    tails = []
+    for index, parts in enumerate(folded):
+        others = [other for other_index, other in enumerate(folded) if other_index != index]
+        length = min(shortest, len(parts))
+        while length < len(parts) and any(other[-length:] == parts[-length:] for other in others):
+            length += 1
+        tails.append(os.path.normpath(paths[index]).split(os.sep)[-length:])
+    return tails
+
+
+def output_stem(variant, label):
     name = variant.method
     if variant.method == "lamps":
         shadows = "hard" if variant.shadow_softness == "HARD" else f"region-x{variant.angle_scale:g}"
         name = f"{variant.method}-{variant.split}-{shadows}-n{variant.count:03d}"
-    return os.path.join("renders", probe_label(variant.probe), f"{name}-s{variant.samples:04d}")
+    return os.path.join("renders", label, f"{name}-s{variant.samples:04d}")
 
 
 class Ledger:
@@ -115,7 +143,10 @@ class Ledger:
                 previous = json.load(stream)
         except (OSError, ValueError) as error:
             raise OutFolderError(f"cannot read {self.path} ({error}); pass --force to start afresh") from None
-        theirs = previous.get("settings", {})
+        if not is_results_document(previous):
+            raise OutFolderError(f"{self.path} is not a results.json of this tool; pass --force to replace it "
+                                 "or choose another --out")
+        theirs = previous["settings"]
         differing = [name for name in RENDER_SETTINGS if theirs.get(name) != self.settings[name]]
         if differing:
             shown = "; ".join(f"{name} {theirs.get(name)} here, {self.settings[name]} asked" for name in differing)
@@ -124,9 +155,17 @@ class Ledger:
         self.document["renders"] = [upgraded(entry, theirs) for entry in previous.get("renders", [])]
 
     def done(self, variant, folder):
+        """Whether the variant's render exists; not where another probe's entry names the same EXR
+        (two probes with one label overwrote each other's renders before labels were unique)."""
         entry = self.find(variant.key)
         return (entry is not None and entry.get("error") is None
-                and os.path.isfile(os.path.join(folder, entry["exr"])))
+                and os.path.isfile(os.path.join(folder, entry["exr"]))
+                and not any(other["exr"] == entry["exr"] and other["probe"] != entry["probe"]
+                            for other in self.document["renders"]))
+
+    def probes(self):
+        """Every probe of this run and of the renders taken over, in --hdri order first."""
+        return list(dict.fromkeys(list(self.probe_order) + [entry["probe"] for entry in self.document["renders"]]))
 
     def find(self, key):
         return next((entry for entry in self.document["renders"] if entry_key(entry) == key), None)
@@ -141,6 +180,14 @@ class Ledger:
 
     def save(self):
         write_json_atomically(self.path, self.document)
+
+
+def is_results_document(document):
+    """Whether a loaded results.json has the shape this runner writes (older versions included)."""
+    return (isinstance(document, dict) and isinstance(document.get("settings"), dict)
+            and isinstance(document.get("renders"), list)
+            and all(isinstance(entry, dict) and {"probe", "method", "count", "samples", "exr"} <= set(entry)
+                    for entry in document["renders"]))
 
 
 def upgraded(entry, settings):
@@ -162,8 +209,9 @@ class Progress:
     4-spp renders.
     """
 
-    def __init__(self, variants, stream=sys.stderr):
+    def __init__(self, variants, names, stream=sys.stderr):
         self.variants = variants
+        self.names = names  # probe path -> how the lines name it (probe_names)
         self.stream = stream
         self.finished = []  # (samples, seconds)
         self.start = time.perf_counter()
@@ -183,7 +231,7 @@ class Progress:
         self.finished.append((variant.samples, seconds))
         left = sum(self.estimate(v.samples) for v in self.variants[index + 1:])
         outcome = f"FAILED: {failure}" if failure else f"{seconds:.1f} s"
-        print(f"[{index + 1}/{len(self.variants)}] {variant.describe()}: {outcome}"
+        print(f"[{index + 1}/{len(self.variants)}] {variant.describe(self.names[variant.probe])}: {outcome}"
               f" (elapsed {clock(time.perf_counter() - self.start)}, about {clock(left)} left)",
               file=self.stream, flush=True)
 
@@ -193,13 +241,14 @@ def clock(seconds):
     return f"{minutes}:{seconds:02d}"
 
 
-def render_variant(variant, options, out):
-    """Render one variant from a fresh load of the scene; its results.json entry (without metrics)."""
+def render_variant(variant, options, out, label):
+    """Render one variant from a fresh load of the scene into renders/``label``/; its results.json
+    entry (without metrics)."""
     scene = blender_scene.open_scene(options.scene)
     blender_scene.set_probe(scene, variant.probe, options.rotation)
     blender_scene.configure_render(scene, options.engine, variant.samples, options.resolution_percent,
                                    variant.seed)
-    stem = output_stem(variant)
+    stem = output_stem(variant, label)
     entry = {"seed": variant.seed, "error": None}
     if variant.method == "lamps":
         seconds, document = blender_scene.add_lamps(scene, variant.count, variant.split, variant.shadow_softness,
@@ -221,7 +270,16 @@ def new_entry(variant, resolution):
 
 
 def run(options, stream=sys.stderr):
-    """Make every missing render, then the metrics, pictures and page; 0 if all renders exist, else 1."""
+    """Make every missing render, then the metrics, pictures and page; 0 if all renders exist, else 1.
+    One run at a time per --out: a second is refused (OutFolderError) while the first holds the folder."""
+    try:
+        with FolderLock(options.out):
+            return run_in_locked_folder(options, stream)
+    except FolderInUse as error:
+        raise OutFolderError(str(error)) from None
+
+
+def run_in_locked_folder(options, stream):
     if options.scene is None:
         options.scene = bpy.data.filepath or DEFAULT_SCENE
     scene = blender_scene.open_scene(options.scene)
@@ -239,13 +297,14 @@ def run(options, stream=sys.stderr):
     todo = [v for v in wanted if options.force or not ledger.done(v, options.out)]
     print(f"{len(todo)} of {len(wanted)} renders to make at {resolution[0]}x{resolution[1]} with "
           f"{options.engine} ({len(wanted) - len(todo)} already in {ledger.path})", file=stream, flush=True)
-    progress = Progress(todo, stream)
+    labels = probe_labels(ledger.probes())
+    progress = Progress(todo, probe_names(ledger.probes()), stream)
     for index, variant in enumerate(todo):
         entry = new_entry(variant, resolution)
         start = time.perf_counter()
         failure = None
         try:
-            entry.update(render_variant(variant, options, options.out))
+            entry.update(render_variant(variant, options, options.out, labels[variant.probe]))
         except blender_scene.RenderFailure as error:
             failure = str(error)
         except Exception as error:  # a failed variant must not cost the others
@@ -265,7 +324,9 @@ def run(options, stream=sys.stderr):
 def print_summary(renders, stream):
     """The headline numbers as a plain table: time and error of every measured render."""
     flip = any(e.get("flip") is not None for e in renders)
-    print(f"{'probe':<16} {'method':<24} {'N':>4} {'seconds':>8} {'relMSE':>9} {'99.9 %':>9}"
+    names = probe_names(list(dict.fromkeys(e["probe"] for e in renders)))
+    width = max([16] + [len(name) for name in names.values()])
+    print(f"{'probe':<{width}} {'method':<24} {'N':>4} {'seconds':>8} {'relMSE':>9} {'99.9 %':>9}"
           + (f" {'FLIP':>6}" if flip else "") + f" {'irr RMS':>8}  bias R/G/B", file=stream)
     for e in renders:
         if e["rel_mse"] is None:
@@ -273,7 +334,7 @@ def print_summary(renders, stream):
         n = e["count"] if e["method"] == "lamps" else e["samples"]
         bias = "/".join(f"{b:+.1%}" for b in e["mean_bias"])
         irradiance = e["irradiance_error"]
-        print(f"{os.path.basename(e['probe'])[:16]:<16} {report.row_name(report.row_of(e)):<24} {n:>4} "
+        print(f"{names[e['probe']]:<{width}} {report.row_name(report.row_of(e)):<24} {n:>4} "
               f"{e['render_seconds']:>8.1f} {e['rel_mse']:>9.3g} {e['rel_mse_trimmed']:>9.3g}"
               + (f" {'-' if e['flip'] is None else format(e['flip'], '.3f'):>6}" if flip else "")
               + f" {'-' if irradiance is None else format(irradiance['rms'], '.2%'):>8}  {bias}", file=stream)
@@ -284,16 +345,18 @@ def finish(ledger, options, stream):
     out = options.out
     renders = ledger.document["renders"]
     probes = []
+    labels, names = probe_labels(ledger.probes()), probe_names(ledger.probes())
     for probe in dict.fromkeys(entry["probe"] for entry in renders):
         entries = [e for e in renders if e["probe"] == probe]
-        probes.append(finish_probe(probe, entries, out, stream))
+        probes.append(finish_probe(probe, entries, out, stream, labels[probe], names[probe]))
     ledger.document["probes"] = probes
     ledger.save()
     report.write_page(out, ledger.document)
 
 
-def finish_probe(probe, entries, out, stream):
-    """Measure, picture and summarise one probe's renders; the probe's entry in results.json."""
+def finish_probe(probe, entries, out, stream, label, name):
+    """Measure, picture and summarise one probe's renders; the probe's entry in results.json
+    (``label`` names its files, ``name`` is how the page shows it)."""
     linear = {}
     for entry in entries:
         if entry["error"] is None and entry["exr"]:
@@ -326,7 +389,7 @@ def finish_probe(probe, entries, out, stream):
         if entry_key(entry) in documents:
             entry["irradiance_error"] = documents[entry_key(entry)].get("irradiance_error")
     # overlays: {split: {count: png}}
-    summary = {"path": probe, "label": probe_label(probe), "exposure": exposure, "overlays": {},
+    summary = {"path": probe, "label": label, "name": name, "exposure": exposure, "overlays": {},
                "reference": reference_entry["image"] if reference_entry else None}
     try:
         radiance = prepare_radiance(read_probe_pixels(probe), name=probe)
@@ -339,7 +402,7 @@ def finish_probe(probe, entries, out, stream):
         overlays = summary["overlays"].setdefault(entry["split"], {})
         if str(entry["count"]) in overlays:  # another shadow row of the same lamps
             continue
-        path = os.path.join("probes", f"{probe_label(probe)}-{entry['split']}-n{entry['count']:03d}.png")
+        path = os.path.join("probes", f"{label}-{entry['split']}-n{entry['count']:03d}.png")
         os.makedirs(os.path.join(out, "probes"), exist_ok=True)
         light_set = light_set_from_document(documents[entry_key(entry)])
         write_png(os.path.join(out, path), overlay_png_pixels(radiance, light_set))

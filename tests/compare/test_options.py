@@ -61,6 +61,8 @@ def test_default_probes_are_blenders_bundled_ones(tmp_path):
     (["--samples", "-3"], "-3 is less than 1"),
     (["--resolution-percent", "101"], "101 is more than 100"),
     (["--rotation", "0", "90"], "expected 3 arguments"),
+    (["--rotation", "nan", "0", "0"], "--rotation: nan 0 0 is not three finite angles"),
+    (["--rotation", "0", "inf", "0"], "--rotation: 0 inf 0 is not three finite angles"),
     (["--lamp-methods", "k-means"], "invalid choice: 'k-means'"),
     (["--shadow-softness", "soft"], "invalid choice: 'SOFT'"),
     (["--shadow-softness", "REGION", "--angle-scales", "1", "-0.5"],

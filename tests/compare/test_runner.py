@@ -333,3 +333,95 @@ def test_shadow_variants_are_rows_of_their_own_and_resume(tmp_path):
     region = [e for e in load(out)["renders"] if e["method"] == "lamps"]
     assert [(e["shadow_softness"], e["angle_scale"]) for e in region] == [("REGION", 1.0)]
     assert region[0]["irradiance_error"] == lamps[0]["irradiance_error"]
+
+
+def test_labels_and_names_tell_probes_with_one_file_name_apart():
+    from addon.comparison.runner import probe_labels, probe_names
+
+    probes = ["/x/a/probes/sky.hdr", "/x/b/probes/sky.hdr", "/x/world/forest.exr", "/z/p/sky.exr", "/z/p/sky.hdr",
+              "/y/Sky/sun.exr", "/y/sky/sun.exr"]
+    names = probe_names(probes)
+    assert [names[p] for p in probes] == ["a/probes/sky.hdr", "b/probes/sky.hdr", "forest.exr", "sky.exr",
+                                          "p/sky.hdr", "/y/Sky/sun.exr", "/y/sky/sun.exr"]
+    labels = probe_labels(probes)
+    assert [labels[p] for p in probes[:3]] == ["a-probes-sky", "b-probes-sky", "world-forest"]
+    assert len({label.lower() for label in labels.values()}) == len(probes)  # apart on any file system
+    assert all(re.fullmatch(r"[A-Za-z0-9_.][A-Za-z0-9_.-]*", label) for label in labels.values())
+
+
+def test_a_render_that_two_probes_shared_is_made_again(tmp_path):
+    pytest.importorskip("bpy")
+    from addon.comparison.runner import Ledger, Variant
+
+    shared = os.path.join("renders", "probes-sky", "reference-s0004.exr")
+    os.makedirs(tmp_path / "renders" / "probes-sky")
+    (tmp_path / shared).write_bytes(b"the second probe's render")
+    probes = ["/a/probes/sky.exr", "/b/probes/sky.exr"]
+    ledger = Ledger(str(tmp_path), {"scene": SCENE}, probes)
+    ledger.document["renders"] = [
+        {"probe": probe, "method": "reference", "split": None, "shadow_softness": None, "angle_scale": None,
+         "count": None, "samples": 4, "exr": shared, "error": None} for probe in probes]
+    assert not any(ledger.done(Variant(probe, "reference", None, 4), str(tmp_path)) for probe in probes)
+    ledger.document["renders"].pop()
+    assert ledger.done(Variant(probes[0], "reference", None, 4), str(tmp_path))
+
+
+def test_probes_with_one_file_name_keep_their_own_renders_and_rows(tmp_path):
+    pytest.importorskip("bpy")
+    dim, bright = (tmp_path / folder / "probes" for folder in ("a", "b"))
+    paths = [write_exr(folder.mkdir(parents=True) or folder / "sky.exr", np.full((8, 16, 3), level))
+             for folder, level in ((dim, 0.1), (bright, 0.8))]
+    out = tmp_path / "out"
+    result = run_compare("--hdri", *paths, "--counts", 4, "--samples", 2, "--world-samples", 2,
+                         "--reference-samples", 4, "--resolution-percent", 5, "--scene", SCENE, "--out", out)
+    assert result.returncode == 0, result.stderr
+    lines = progress_lines(result)
+    assert sum("a/probes/sky.exr" in line for line in lines) == sum("b/probes/sky.exr" in line for line in lines) == 3
+    summary = [line.split()[0] for line in result.stderr.splitlines() if line.startswith(("a/", "b/"))]
+    assert summary == ["a/probes/sky.exr"] * 2 + ["b/probes/sky.exr"] * 2  # world and lamps of each
+    document = load(out)
+    references = {e["probe"]: e["exr"] for e in document["renders"] if e["method"] == "reference"}
+    assert len(set(references.values())) == 2
+    import OpenEXR
+
+    means = {}
+    for probe, exr in references.items():
+        with OpenEXR.File(str(out / exr)) as image:
+            means[probe] = float(np.mean(image.channels()["RGB"].pixels))
+    assert means[paths[1]] > 4 * means[paths[0]]  # each row measures its own probe
+    page = (out / "index.html").read_text()
+    assert ">a/probes/sky.exr</h2>" in page and ">b/probes/sky.exr</h2>" in page
+
+
+@pytest.mark.parametrize("content", ["[1, 2]", '"results"', "null", '{"settings": []}', '{"renders": 3}',
+                                     '{"settings": {}, "renders": [{"probe": "x"}]}', '{"name": "another tool"}'])
+def test_a_results_file_that_is_not_ours_is_refused_not_overwritten(tmp_path, content):
+    pytest.importorskip("bpy")
+    from addon.comparison.runner import Ledger, OutFolderError
+
+    (tmp_path / "results.json").write_text(content)
+    with pytest.raises(OutFolderError, match=r"results\.json is not a results\.json of this tool; pass --force"):
+        Ledger(str(tmp_path), {"scene": SCENE}, []).load(force=False)
+    assert (tmp_path / "results.json").read_text() == content
+
+
+def test_the_runner_refuses_a_foreign_results_file_in_one_line(small_probes, tmp_path):
+    (tmp_path / "results.json").write_text("[]")
+    result = run_compare("--hdri", *small_probes, "--out", tmp_path, *TINY, timeout=60)
+    assert result.returncode == 2
+    assert re.fullmatch(r"compare: error: .*results\.json is not a results\.json of this tool; pass --force to "
+                        r"replace it or choose another --out", result.stderr.strip().splitlines()[-1])
+    assert (tmp_path / "results.json").read_text() == "[]"
+
+
+def test_a_second_run_on_one_out_is_refused_naming_the_first(small_probes, tmp_path):
+    from addon.comparison.folder_lock import FolderLock
+
+    (tmp_path / "results.json").write_text('{"settings": {}, "renders": []}')
+    with FolderLock(tmp_path):  # this test process stands for the first run
+        result = run_compare("--hdri", *small_probes, "--out", tmp_path, *TINY, timeout=60)
+    assert result.returncode == 2
+    assert re.fullmatch(rf"compare: error: {re.escape(str(tmp_path))} is in use by another comparison run "
+                        rf"\(process {os.getpid()} on .*\); wait for it to finish or choose another --out",
+                        result.stderr.strip().splitlines()[-1])
+    assert sorted(os.listdir(tmp_path)) == ["results.json"]
