@@ -17,6 +17,7 @@ from dataclasses import dataclass, fields
 from typing import Optional
 
 import bpy
+import numpy as np
 
 from ..core.light_list import read_light_list, write_json_atomically
 from ..core.lights import Light, LightSet
@@ -361,9 +362,14 @@ def finish_probe(probe, entries, out, stream, label, name):
     for entry in entries:
         if entry["error"] is None and entry["exr"]:
             try:
-                linear[entry_key(entry)] = read_exr(os.path.join(out, entry["exr"]))
+                image = read_exr(os.path.join(out, entry["exr"]))
             except ProbeError as error:
                 entry["error"] = f"cannot read the render back: {error}"
+                continue
+            if np.isfinite(image).all():  # results.json holds no NaN: such a render is a failure, made again
+                linear[entry_key(entry)] = image
+            else:
+                entry["error"] = "the render holds NaN or infinite pixels"
     reference_entry = next((e for e in entries if e["method"] == "reference" and entry_key(e) in linear), None)
     reference = linear[entry_key(reference_entry)] if reference_entry else None
     # Without a reference, the first picture sets the exposure: still one for all of them.

@@ -162,18 +162,14 @@ def _nan_mix_factor(scene):
     return world
 
 
-def _texture_driven_factor(scene):
-    world, _, mix, _ = _two_hdris(scene)
-    noise = world.node_tree.nodes.new("ShaderNodeTexNoise")
-    world.node_tree.links.new(noise.outputs["Fac"], mix.inputs["Fac"])
-    return world
-
-
-def _ray_length_factor(scene):
-    world, _, mix, _ = _two_hdris(scene)
-    light_path = world.node_tree.nodes.new("ShaderNodeLightPath")
-    world.node_tree.links.new(light_path.outputs["Ray Length"], mix.inputs["Fac"])
-    return world
+def _factor_from(node_type, output):
+    """A maker of two HDRIs whose Mix factor comes from ``output`` of a new ``node_type`` node."""
+    def make(scene):
+        world, _, mix, _ = _two_hdris(scene)
+        driver = world.node_tree.nodes.new(node_type)
+        world.node_tree.links.new(driver.outputs[output], mix.inputs["Fac"])
+        return world
+    return make
 
 
 def _sky_in_a_mix(scene):
@@ -218,8 +214,8 @@ def _camera_branch_only_has_the_hdri(scene):
     (_nan_mapping_rotation, "Mapping 'Mapping' Rotation is \\(nan, 0.0, 0.0\\): only finite numbers"),
     (_nan_texture_mapping_scale, "texture mapping: Scale \\(1, nan, 1\\) is not a finite number"),
     (_nan_mix_factor, "Mix Shader 'Mix Shader' Fac is nan"),
-    (_texture_driven_factor, "Mix Shader 'Mix Shader' Fac is driven by 'Noise Texture'"),
-    (_ray_length_factor, "Light Path 'Light Path' Ray Length, which changes from ray to ray"),
+    (_factor_from("ShaderNodeTexNoise", "Fac"), "Mix Shader 'Mix Shader' Fac is driven by 'Noise Texture'"),
+    (_factor_from("ShaderNodeLightPath", "Ray Length"), "Light Path 'Light Path' Ray Length, which changes from ray"),
     (_sky_in_a_mix, "Background 'Background.001' gets its color from 'Sky Texture'"),
     (_emission_in_a_mix, "'Emission' \\(Emission\\) feeds the world's shader"),
     (_negative_strength, "Strength -1: negative light"),

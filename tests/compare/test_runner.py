@@ -425,3 +425,24 @@ def test_a_second_run_on_one_out_is_refused_naming_the_first(small_probes, tmp_p
                         rf"\(process {os.getpid()} on .*\); wait for it to finish or choose another --out",
                         result.stderr.strip().splitlines()[-1])
     assert sorted(os.listdir(tmp_path)) == ["results.json"]
+
+
+def test_a_render_with_nan_pixels_is_a_failure_not_a_nan_in_results_json(tmp_path):
+    pytest.importorskip("bpy")
+    import io
+
+    from addon.comparison.runner import Variant, finish_probe, new_entry
+
+    probe = write_exr(tmp_path / "probe.exr", np.full((8, 16, 3), 0.5))
+    (tmp_path / "renders").mkdir()
+    render = np.full((4, 8, 3), 0.5)
+    entries = []
+    for method, samples in (("reference", 16), ("world", 4)):
+        write_exr(tmp_path / "renders" / f"{method}.exr", render)
+        entries.append({**new_entry(Variant(probe, method, None, samples), [8, 4]), "exr": f"renders/{method}.exr"})
+        render = render.copy()
+        render[1, 2, 0] = np.nan
+    finish_probe(probe, entries, str(tmp_path), io.StringIO(), "probe", "probe.exr")
+    assert entries[0]["error"] is None and entries[0]["image"] == "renders/reference.png"
+    assert entries[1]["error"] == "the render holds NaN or infinite pixels" and entries[1]["rel_mse"] is None
+    json.dumps(entries, allow_nan=False)
