@@ -123,10 +123,11 @@ def sample_lat_long(radiance, directions, interpolation="Linear"):
     v = 0.5 + np.arctan2(z, np.hypot(x, y)) / np.pi  # asin of the normalised z, from the bottom row
     columns, column_weights = _taps(u * width, width, interpolation)
     rows, row_weights = _taps((1.0 - v) * height, height, interpolation)  # row 0 is the top here
+    texels = radiance.reshape(-1, radiance.shape[2])
     result = np.zeros((u.size, 3))
     for row, row_weight in zip(rows, row_weights):
         for column, column_weight in zip(columns, column_weights):
-            result += (row_weight * column_weight)[:, None] * radiance[row, column]
+            result += (row_weight * column_weight)[:, None] * np.take(texels, row * width + column, axis=0)
     return result
 
 
