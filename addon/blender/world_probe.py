@@ -130,7 +130,7 @@ def find_world_probe(world):
                              "turned into lamps")
         constant += strength * weight * rgb
         seen.append(f"{label} gets its color from a fixed value")
-    taken = f" (lighting follows {'; '.join(walk.branches)})" if walk.branches else ""
+    taken = branches_note(walk.branches)
     if hdris:
         return WorldProbe(world=world, hdris=tuple(hdris), constant_rgb=tuple(float(c) for c in constant),
                           branches=tuple(walk.branches))
@@ -141,6 +141,11 @@ def find_world_probe(world):
         raise ProbeError(f"World '{world.name}': no Background shader is connected to the World Output{taken}")
     raise ProbeError(f"World '{world.name}' has no Environment Texture feeding a Background{taken}: "
                      + "; ".join(seen))
+
+
+def branches_note(branches):
+    """" (lighting follows Mix Shader 'Mix': its first Shader for diffuse rays)", or "" without Light Path splits."""
+    return f" (lighting follows {'; '.join(branches)})" if branches else ""
 
 
 def read_probe_pixels(image):

@@ -14,7 +14,7 @@ from ...core.world_mix import MapSource, mix_world_maps
 from ..lamps import constellation_world, create_constellation
 from ..preview import show_region_preview
 from ..properties import CORE_METHODS, light_options
-from ..world_probe import find_world_probe, read_probe_pixels
+from ..world_probe import branches_note, find_world_probe, read_probe_pixels
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
 
@@ -114,7 +114,7 @@ def _describe(probe):
         what = " + ".join([f"'{hdri.image.name}' x {hdri.strength:.3g}" for hdri in probe.hdris]
                           + ([f"a uniform colour ({', '.join(f'{c:.3g}' for c in probe.constant_rgb)})"]
                              if any(probe.constant_rgb) else []))
-    return what + (f" (lighting follows {'; '.join(probe.branches)})" if probe.branches else "")
+    return what + branches_note(probe.branches)
 
 
 class _Progress:
