@@ -65,21 +65,8 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             return {"CANCELLED"}
         finally:
             progress.end()
-        main = next(hdri for hdri in probe.hdris
-                    if pixels[hdri.image].radiance.shape[:2] == world_map.radiance.shape[:2])  # whose grid it is
-        blender = {"world": probe.world.name, "image": main.image.name, "reader": pixels[main.image].reader,
-                   "lookup_matrix": world_map.lookup_matrix.tolist(), "shadow_softness": self.shadow_softness,
-                   "angle_scale": self.angle_scale}
-        if len(probe.hdris) > 1 or any(probe.constant_rgb):
-            blender["sources"] = [{"image": hdri.image.name, "path": pixels[hdri.image].source_path,
-                                   "sha256": pixels[hdri.image].sha256, "weight": hdri.strength,
-                                   "lookup_matrix": hdri.lookup_matrix.tolist(),
-                                   "interpolation": hdri.texture.interpolation} for hdri in probe.hdris]
-            blender["uniform_rgb"] = list(probe.constant_rgb)
-        if probe.branches:
-            blender["light_path"] = list(probe.branches)
-        document = light_list_document(light_set, pixels[main.image].source_path, pixels[main.image].sha256,
-                                       extra={"irradiance_error": quality, "blender": blender})
+        document = _light_list(probe, pixels, world_map, light_set, quality, self.shadow_softness,
+                               self.angle_scale)
         previous_world = constellation_world(scene)
         if previous_world is not None and previous_world != probe.world:
             restore_world_lighting(previous_world)  # the scene's world was swapped since the last run
@@ -97,6 +84,25 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
                               f"{time.perf_counter() - started:.2f} s; total irradiance {irradiance:.4g} W/m²; "
                               f"irradiance error rms {quality['rms']:.2%}, max {quality['max']:.2%}")
         return {"FINISHED"}
+
+
+def _light_list(probe, pixels, world_map, light_set, quality, shadow_softness, angle_scale):
+    """The light-list document of a run: its source is the image whose grid the map has; a mix
+    lists every image under blender.sources, a Light Path split under blender.light_path."""
+    main = next(hdri for hdri in probe.hdris if pixels[hdri.image].radiance.shape[:2] == world_map.radiance.shape[:2])
+    blender = {"world": probe.world.name, "image": main.image.name, "reader": pixels[main.image].reader,
+               "lookup_matrix": world_map.lookup_matrix.tolist(), "shadow_softness": shadow_softness,
+               "angle_scale": angle_scale}
+    if len(probe.hdris) > 1 or any(probe.constant_rgb):
+        blender["sources"] = [{"image": hdri.image.name, "path": pixels[hdri.image].source_path,
+                               "sha256": pixels[hdri.image].sha256, "weight": hdri.strength,
+                               "lookup_matrix": hdri.lookup_matrix.tolist(),
+                               "interpolation": hdri.texture.interpolation} for hdri in probe.hdris]
+        blender["uniform_rgb"] = list(probe.constant_rgb)
+    if probe.branches:
+        blender["light_path"] = list(probe.branches)
+    return light_list_document(light_set, pixels[main.image].source_path, pixels[main.image].sha256,
+                               extra={"irradiance_error": quality, "blender": blender})
 
 
 def _irradiance_key(probe, pixels):
