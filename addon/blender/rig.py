@@ -76,17 +76,18 @@ class _Plan:
     fixed_matrix: np.ndarray  # their product (identity when there are none)
 
 
-def build_rig(scene, collection, probe, light_set):
-    """Hang the lamps just made from ``light_set`` from a new rig that follows ``probe``'s world;
-    a previous rig is replaced and its controls are kept."""
+def build_rig(scene, collection, world, hdri, light_set):
+    """Hang the lamps just made from ``light_set`` from a new rig that follows ``hdri`` (a
+    world_probe.WorldHdri, the one HDRI lighting ``world``); a previous rig is replaced and its
+    controls are kept."""
     previous = find_rig(collection)
     controls = {name: float(previous[name]) if previous is not None and name in previous else spec["default"]
                 for name, spec in CONTROLS.items()}
     remove_rig(collection)
-    plan = _plan(probe)
+    plan = _plan(hdri)
     offset_node = plan.offset_node
     if offset_node is None:
-        offset_node = _insert_offset_node(probe.direction_input)
+        offset_node = _insert_offset_node(hdri.direction_input)
         controls[ROTATION_OFFSET] = 0.0
     else:
         controls[ROTATION_OFFSET] = -offset_node.inputs["Rotation"].default_value[2]
@@ -99,20 +100,20 @@ def build_rig(scene, collection, probe, light_set):
     _drive(offset_node.inputs["Rotation"], "default_value", 2, "-offset", {"offset": _own(rig, ROTATION_OFFSET)})
     leaf = rig
     for place, (stage, turn) in enumerate(plan.followed):
-        leaf = _stage_empty(stage, turn, place, leaf, collection, probe.world)
-    bg_strength = float(probe.strength_holder.struct.default_value)
-    strength = _target(probe.strength_holder, probe.world)
+        leaf = _stage_empty(stage, turn, place, leaf, collection, world)
+    bg_strength = float(hdri.strength_holder.struct.default_value)
+    strength = _target(hdri.strength_holder, world)
     for lamp, light in zip(constellation_lamps(collection), light_set.lights):
         lamp.parent = leaf
-        lamp.rotation_quaternion = Vector(rig_local_direction(light.direction, probe.lookup_matrix,
+        lamp.rotation_quaternion = Vector(rig_local_direction(light.direction, hdri.lookup_matrix,
                                                               plan.fixed_matrix)).to_track_quat("Z", "Y")
         _drive(lamp.data, "energy", None, f"strength * {light.strength / bg_strength!r} * intensity",
                {"strength": strength, "intensity": _own(rig, INTENSITY)})
         if lamp.data.angle > 0.0:
             _drive(lamp.data, "angle", None, f"min({lamp.data.angle!r} * softness, {math.pi!r})",
                    {"softness": _own(rig, SOFTNESS)})
-    rig[IMAGE_KEY] = probe.image
-    rig[RIG_KEY] = json.dumps({"image": _image_signature(probe.image), "weight": probe.strength / bg_strength,
+    rig[IMAGE_KEY] = hdri.image
+    rig[RIG_KEY] = json.dumps({"image": _image_signature(hdri.image), "weight": hdri.strength / bg_strength,
                                "turns": [_turn_record(turn) for _, turn in plan.followed],
                                "fixed_matrix": plan.fixed_matrix.tolist(),
                                "fixed_stages": [stage.node.name for stage in plan.fixed],
@@ -204,7 +205,16 @@ def _world_problem(scene, rig, record):
         probe = find_world_probe(world)
     except ProbeError as error:
         return str(error)
-    return _stage_problem(rig, record, probe, _plan(probe), constellation_lamps(rig[OWNER_KEY]))
+    hdri = followable_hdri(probe)
+    if hdri is None:
+        return f"World '{world.name}' now mixes several HDRIs or colours; a rig follows one HDRI"
+    return _stage_problem(rig, record, world, hdri, _plan(hdri), constellation_lamps(rig[OWNER_KEY]))
+
+
+def followable_hdri(probe):
+    """The one HDRI a rig can follow in a world_probe.WorldProbe, or None where several HDRIs or a
+    uniform colour light the world (their rotations and strengths cannot all move one rig)."""
+    return probe.hdris[0] if len(probe.hdris) == 1 and not any(probe.constant_rgb) else None
 
 
 def light_list_now(scene, depsgraph):
@@ -240,9 +250,9 @@ def light_list_now(scene, depsgraph):
     return document
 
 
-def _plan(probe):
-    """Which of ``probe``'s stages a rig turns with and which it keeps fixed."""
-    stages = list(probe.stages)
+def _plan(hdri):
+    """Which of ``hdri``'s stages a rig turns with and which it keeps fixed."""
+    stages = list(hdri.stages)
     offset_node = None
     if _is_offset_node(stages[-1].node) and np.allclose(
             stages[-1].matrix, euler_matrix((0.0, 0.0, stages[-1].rotation[2])), atol=1e-7):
@@ -257,21 +267,21 @@ def _plan(probe):
     return _Plan(offset_node, followed, fixed, fixed_matrix)
 
 
-def _stage_problem(rig, record, probe, plan, lamps):
-    """Why the rig no longer follows ``probe``, its world as it is now ("" when it does)."""
-    if probe.image != rig.get(IMAGE_KEY) or _image_signature(probe.image) != record["image"]:
-        return f"Image '{probe.image.name}' has changed since these lights were made"
+def _stage_problem(rig, record, world, hdri, plan, lamps):
+    """Why the rig no longer follows ``hdri`` of ``world`` as they are now ("" when it does)."""
+    if hdri.image != rig.get(IMAGE_KEY) or _image_signature(hdri.image) != record["image"]:
+        return f"Image '{hdri.image.name}' has changed since these lights were made"
     if plan.offset_node is None:
         return f"The Mapping node '{OFFSET_NODE}' (the Rotation Offset) is no longer at the world side of the HDRI"
     stage_empties = _stage_empties(rig)
     if ([_turn_record(turn) for _, turn in plan.followed] != record["turns"]
             or [stage.node.name for stage in plan.fixed] != record["fixed_stages"]
             or len(stage_empties) != len(plan.followed)
-            or any(_driver_targets(empty, "rotation_euler") != [_target(h, probe.world) for h in stage.rotation_holders]
+            or any(_driver_targets(empty, "rotation_euler") != [_target(h, world) for h in stage.rotation_holders]
                    for empty, (stage, _) in zip(stage_empties, plan.followed))):
         return "The world's Mapping nodes have changed since these lights were made"
-    strength = _target(probe.strength_holder, probe.world)
-    if (not math.isclose(probe.strength, record["weight"] * float(probe.strength_holder.struct.default_value),
+    strength = _target(hdri.strength_holder, world)
+    if (not math.isclose(hdri.strength, record["weight"] * float(hdri.strength_holder.struct.default_value),
                          rel_tol=1e-6)
             or (lamps and _driver_targets(lamps[0].data, "energy")[:1] != [strength])):  # all made alike
         return "The Background strength or the Mix factors on the way to it have changed"
@@ -280,7 +290,7 @@ def _stage_problem(rig, record, probe, plan, lamps):
     if stray is not None:
         return f"'{stray.name}' no longer hangs from the rig"
     if not same_direction_map(np.array(leaf.matrix_world.to_3x3()),
-                              np.linalg.inv(probe.lookup_matrix) @ np.asarray(record["fixed_matrix"])):
+                              np.linalg.inv(hdri.lookup_matrix) @ np.asarray(record["fixed_matrix"])):
         return "The lamps no longer match the world's rotation"
     return ""
 

@@ -294,7 +294,8 @@ def test_rotation_offset_turns_lamps_and_background_together(empty_file):
     turn = Matrix.Rotation(0.9, 3, "Z")
     assert_lamps_point(empty_file, [turn @ d for d in under(euler(rotation), image_directions(rgb))])
     # the background: the world now looks up R Rz(-0.9) w, i.e. the HDRI turned by +0.9 about world Z
-    np.testing.assert_allclose(find_world_probe(world).lookup_matrix, euler(rotation) @ turn.inverted(), atol=1e-6)
+    np.testing.assert_allclose(find_world_probe(world).hdris[0].lookup_matrix, euler(rotation) @ turn.inverted(),
+                               atol=1e-6)
     assert tuple(world.node_tree.nodes[OFFSET_NODE].inputs["Rotation"].default_value) == pytest.approx((0, 0, -0.9))
     assert_following(empty_file)
 

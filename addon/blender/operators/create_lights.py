@@ -9,13 +9,14 @@ from ...core.extract import extract_lights
 from ...core.horizon import horizon_is_a_row
 from ...core.irradiance import cached_probe_irradiance, irradiance_error
 from ...core.light_list import light_list_document
-from ...core.mapping import rotation_euler_degrees, world_radiance
+from ...core.mapping import rotation_euler_degrees
 from ...core.probe import ProbeError
+from ...core.world_mix import MapSource, mix_world_maps
 from ..lamps import constellation_world, create_constellation
 from ..preview import show_region_preview
 from ..properties import CORE_METHODS, LIGHT_OPTION_NAMES, SUN_ANGLE_RULES, light_options
-from ..rig import build_rig, remove_rotation_offset
-from ..world_probe import find_world_probe, read_probe_pixels
+from ..rig import build_rig, followable_hdri, remove_rotation_offset
+from ..world_probe import branches_note, find_world_probe, read_probe_pixels
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
 
@@ -49,63 +50,99 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         try:
             probe = find_world_probe(scene.world)
             progress.update(0.05)
-            pixels = read_probe_pixels(probe.image)
+            pixels = {hdri.image: None for hdri in probe.hdris}  # each image read once, however often it is used
+            for image in pixels:
+                pixels[image] = read_probe_pixels(image)
             progress.update(0.5)
-            radiance = world_radiance(pixels.radiance, probe.lookup_matrix)
-            horizon_split = self.horizon_split and horizon_is_a_row(probe.lookup_matrix) and self.count > 1
-            light_set = _extract(probe, radiance, self.count, CORE_METHODS[self.method], horizon_split)
+            world_map = mix_world_maps([MapSource(pixels[hdri.image].radiance, hdri.strength, hdri.lookup_matrix,
+                                                  hdri.texture.interpolation) for hdri in probe.hdris],
+                                       probe.constant_rgb)
+            horizon_split = self.horizon_split and horizon_is_a_row(world_map.lookup_matrix) and self.count > 1
+            light_set = extract_lights(world_map.radiance, self.count, method=CORE_METHODS[self.method],
+                                       rotation_euler_deg=rotation_euler_degrees(world_map.lookup_matrix),
+                                       lookup_matrix=world_map.lookup_matrix, strength_scale=world_map.strength_scale,
+                                       horizon_split=horizon_split)
             progress.update(0.9)
-            probe_irradiance = cached_probe_irradiance(radiance, key=f"{pixels.sha256}:{radiance.shape}:"
-                                                                      f"{probe.lookup_matrix.tobytes().hex()}")
-            quality = irradiance_error(probe_irradiance, light_set, lookup_matrix=probe.lookup_matrix)
+            probe_irradiance = cached_probe_irradiance(world_map.radiance, key=_irradiance_key(probe, pixels))
+            quality = irradiance_error(probe_irradiance, light_set, lookup_matrix=world_map.lookup_matrix)
         except ProbeError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         finally:
             progress.end()
-        rule = SUN_ANGLE_RULES[self.shadow_softness]
-        document = light_list_document(light_set, pixels.source_path, pixels.sha256, sun_angle_rule=rule,
-                                       sun_angle_scale=self.angle_scale, extra={
-            "irradiance_error": quality,
-            "blender": {"world": probe.world.name, "image": probe.image.name, "reader": pixels.reader,
-                        "lookup_matrix": probe.lookup_matrix.tolist(), "shadow_softness": self.shadow_softness,
-                        "angle_scale": self.angle_scale,
-                        "options": {name: getattr(self, name) for name in LIGHT_OPTION_NAMES}}})
+        document = _light_list(probe, pixels, world_map, light_set, quality, self)
         previous_world = constellation_world(scene)
         if previous_world is not None and previous_world != probe.world:
             restore_world_lighting(previous_world)  # the scene's world was swapped since the last run
             remove_rotation_offset(previous_world)
         world_in_reflections = self.hide_world_lighting and self.keep_glossy
-        collection = create_constellation(scene, light_set, rule, self.angle_scale, document,
-                                          in_reflections=not world_in_reflections, world=probe.world)
-        build_rig(scene, collection, probe, light_set)
+        collection = create_constellation(scene, light_set, SUN_ANGLE_RULES[self.shadow_softness], self.angle_scale,
+                                          document, in_reflections=not world_in_reflections, world=probe.world)
+        followed = followable_hdri(probe)
+        if followed is not None:
+            build_rig(scene, collection, probe.world, followed, light_set)
+        else:
+            remove_rotation_offset(probe.world)
         if self.hide_world_lighting:
             hide_world_lighting(probe.world, keep_glossy=self.keep_glossy)
         else:
             restore_world_lighting(probe.world)
         if self.preview:
-            show_region_preview(pixels.radiance, light_set)
+            show_region_preview(world_map.radiance, light_set)
         if self.horizon_split and not horizon_split:
             self.report({"WARNING"}, "No horizon split: " + ("one lamp cannot be split" if self.count == 1 else
                                                                "the world's Mapping tilts its up axis, so the horizon "
                                                                "is no row of the HDRI"))
+        if followed is None:
+            self.report({"WARNING"}, "These lamps do not follow later changes of the world (a rig follows one HDRI, "
+                                     "and this world mixes several HDRIs or colours): run Create Lights again after "
+                                     "changing it")
         irradiance = float(luminance(light_set.total_rgb))
-        self.report({"INFO"}, f"Created {len(light_set.lights)} lights from '{probe.image.name}' in "
+        self.report({"INFO"}, f"Created {len(light_set.lights)} lights from {_describe(probe)} in "
                               f"{time.perf_counter() - started:.2f} s; total irradiance {irradiance:.4g} W/m²; "
                               f"irradiance error rms {quality['rms']:.2%}, max {quality['max']:.2%}")
         return {"FINISHED"}
 
 
-def _extract(probe, radiance, count, method, horizon_split):
-    """The LightSet of a world probe (``radiance``: its pixels as the world sees them),
-    refusing a world that gives no light."""
-    if probe.strength <= 0.0:
-        raise ProbeError(f"Background '{probe.background.name}' has Strength {probe.strength:g}: "
-                         "the world gives no light to turn into lamps")
-    return extract_lights(radiance, count, method=method,
-                          rotation_euler_deg=rotation_euler_degrees(probe.lookup_matrix),
-                          lookup_matrix=probe.lookup_matrix, strength_scale=probe.strength,
-                          horizon_split=horizon_split)
+def _light_list(probe, pixels, world_map, light_set, quality, options):
+    """The light-list document of a run: its source is the image whose grid the map has; a mix
+    lists every image under blender.sources, a Light Path split under blender.light_path. The
+    operator's ``options`` are kept for Update."""
+    main = next(hdri for hdri in probe.hdris if pixels[hdri.image].radiance.shape[:2] == world_map.radiance.shape[:2])
+    blender = {"world": probe.world.name, "image": main.image.name, "reader": pixels[main.image].reader,
+               "lookup_matrix": world_map.lookup_matrix.tolist(), "shadow_softness": options.shadow_softness,
+               "angle_scale": options.angle_scale,
+               "options": {name: getattr(options, name) for name in LIGHT_OPTION_NAMES}}
+    if len(probe.hdris) > 1 or any(probe.constant_rgb):
+        blender["sources"] = [{"image": hdri.image.name, "path": pixels[hdri.image].source_path,
+                               "sha256": pixels[hdri.image].sha256, "weight": hdri.strength,
+                               "lookup_matrix": hdri.lookup_matrix.tolist(),
+                               "interpolation": hdri.texture.interpolation} for hdri in probe.hdris]
+        blender["uniform_rgb"] = list(probe.constant_rgb)
+    if probe.branches:
+        blender["light_path"] = list(probe.branches)
+    return light_list_document(light_set, pixels[main.image].source_path, pixels[main.image].sha256,
+                               extra={"irradiance_error": quality, "blender": blender},
+                               sun_angle_rule=SUN_ANGLE_RULES[options.shadow_softness],
+                               sun_angle_scale=options.angle_scale)
+
+
+def _irradiance_key(probe, pixels):
+    """Names the world map's pixels for the irradiance cache: every image, weight, lookup and interpolation."""
+    parts = [f"{pixels[hdri.image].sha256}:{pixels[hdri.image].radiance.shape}:{hdri.strength!r}:"
+             f"{hdri.lookup_matrix.tobytes().hex()}:{hdri.texture.interpolation}" for hdri in probe.hdris]
+    return "|".join(parts + [repr(probe.constant_rgb)])
+
+
+def _describe(probe):
+    """'sky.exr', or 'sky.exr' x 0.5 + 'sun.hdr' x 0.5 + a uniform colour; and the Light Path branches taken."""
+    if len(probe.hdris) == 1 and not any(probe.constant_rgb):
+        what = f"'{probe.hdris[0].image.name}'"
+    else:
+        what = " + ".join([f"'{hdri.image.name}' x {hdri.strength:.3g}" for hdri in probe.hdris]
+                          + ([f"a uniform colour ({', '.join(f'{c:.3g}' for c in probe.constant_rgb)})"]
+                             if any(probe.constant_rgb) else []))
+    return what + branches_note(probe.branches)
 
 
 class _Progress:
