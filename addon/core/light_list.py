@@ -6,7 +6,8 @@ ignore keys they do not know, so later versions only add.
 
 import json
 import os
-import tempfile
+
+from .output_file import write_bytes_atomically
 
 FORMAT = "median-cut-lights"
 VERSION = 1
@@ -36,23 +37,8 @@ def light_list_document(light_set, source_path, source_sha256, extra=None):
 
 
 def write_json_atomically(path, document):
-    """Write ``document`` to ``path`` through a temporary file in the same folder, then rename,
-    so readers never see a half-written file and a failure leaves nothing behind."""
+    """Write ``document`` to ``path`` all or nothing (see output_file)."""
     write_bytes_atomically(path, (json.dumps(document, indent=1) + "\n").encode())
-
-
-def write_bytes_atomically(path, data):
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    handle, temporary = tempfile.mkstemp(prefix=".tmp-", dir=folder)
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
 
 
 def read_light_list(path):

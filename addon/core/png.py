@@ -5,7 +5,7 @@ import zlib
 
 import numpy as np
 
-from .light_list import write_bytes_atomically
+from .output_file import write_bytes_atomically
 
 
 def png_bytes(pixels):
