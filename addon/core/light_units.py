@@ -1,0 +1,67 @@
+"""One light, every format: how a light-list light becomes the numbers each format stores.
+
+A light's ``rgb`` is the irradiance (W/m² per channel when the probe's pixels are radiance in
+W·m⁻²·sr⁻¹) that it delivers to a surface facing it. Every format stores it so that its own
+renderer multiplies back to the same ``rgb``; only how the product is split differs:
+
+    light-list JSON, Blender sun   strength = Y(rgb)  (Rec. 709 luminance)     color = rgb / strength
+    USD UsdLuxDistantLight         inputs:intensity = Y(rgb)                   inputs:color = rgb / Y(rgb)
+      (inputs:normalize = true, inputs:exposure 0: intensity × color is the irradiance whatever the angle)
+    glTF KHR_lights_punctual       intensity = 683 lm/W × max(rgb)  (lux)      color = rgb / max(rgb)
+      (directional; color must lie in [0, 1], so it is scaled by its largest channel;
+       intensity × color / 683 = rgb, as Blender's glTF importer reads it in its default
+       "Standard" lighting mode: sun strength = lux / 683, colour = color)
+
+A black light gets color (1, 1, 1) and intensity 0. A sun's size: USD ``inputs:angle`` is the
+full angular diameter in degrees, degrees(``angle``); glTF has no sun size (it is kept in extras).
+
+Orientation: both formats light along a node's local −Z, so a light is the rotation that takes
++Z to its ``direction`` (the shortest arc; a distant light has no roll). USD is written Z-up like
+Blender. glTF is Y-up: a Blender vector (x, y, z) is (x, z, −y) there, the axis change Blender's
+glTF exporter and importer make.
+"""
+
+import numpy as np
+
+from .color import luminance
+
+LUMENS_PER_WATT = 683.0  # Blender's glTF add-on: PBR_WATTS_TO_LUMENS
+
+
+def usd_intensity_color(rgb):
+    """(inputs:intensity, inputs:color) of a UsdLuxDistantLight with inputs:normalize true."""
+    rgb = np.asarray(rgb, np.float64)
+    strength = float(luminance(rgb))
+    return strength, _scaled_color(rgb, strength)
+
+
+def gltf_intensity_color(rgb):
+    """(intensity in lux, color in [0, 1]) of a KHR_lights_punctual directional light."""
+    rgb = np.asarray(rgb, np.float64)
+    brightest = float(np.max(rgb))
+    return LUMENS_PER_WATT * brightest, _scaled_color(rgb, brightest)
+
+
+def angle_degrees(angle):
+    """USD's inputs:angle (full angular diameter, degrees) of a light's ``angle`` (radians)."""
+    return float(np.degrees(angle))
+
+
+def quaternion_z_to(direction):
+    """Unit quaternion (w, x, y, z) of the shortest rotation taking +Z to the unit ``direction``."""
+    x, y, z = np.asarray(direction, np.float64) / np.linalg.norm(direction)
+    quaternion = np.array([1.0 + z, -y, x, 0.0])  # w = 1 + Z.d, axis Z x d: half the angle, once normalised
+    length = np.linalg.norm(quaternion)
+    if length == 0.0:
+        return 0.0, 1.0, 0.0, 0.0  # d = -Z exactly: half a turn about X
+    return tuple(float(c) for c in quaternion / length)
+
+
+def blender_to_gltf(vector):
+    """A Blender (Z-up) vector in glTF's Y-up axes: (x, y, z) -> (x, z, -y)."""
+    x, y, z = (float(c) for c in vector)
+    return x, z, -y
+
+
+def _scaled_color(rgb, scale):
+    return tuple(float(c) for c in (rgb / scale if scale > 0.0 else np.ones(3)))

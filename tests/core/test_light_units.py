@@ -1,0 +1,62 @@
+"""The conversion of a light into USD's and glTF's numbers: every format multiplies back to rgb."""
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from addon.core.light_units import (LUMENS_PER_WATT, angle_degrees, blender_to_gltf, gltf_intensity_color,
+                                    quaternion_z_to, usd_intensity_color)
+
+channels = st.floats(0.0, 1e4, allow_subnormal=False)
+rgbs = st.tuples(channels, channels, channels)
+unit_vectors = st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)).filter(
+    lambda v: np.linalg.norm(v) > 1e-3).map(lambda v: tuple(np.array(v) / np.linalg.norm(v)))
+directions = st.one_of(unit_vectors, st.sampled_from([(0, 0, 1), (0, 0, -1), (1, 0, 0), (0, -1, 0)]))
+
+
+def rotate(quaternion, vector):
+    """v' = q v q*, written out for a unit quaternion (w, x, y, z)."""
+    w, axis = quaternion[0], np.array(quaternion[1:])
+    vector = np.asarray(vector, np.float64)
+    return vector + 2.0 * w * np.cross(axis, vector) + 2.0 * np.cross(axis, np.cross(axis, vector))
+
+
+@given(rgbs)
+def test_usd_intensity_is_luminance_and_times_color_gives_rgb(rgb):
+    intensity, color = usd_intensity_color(rgb)
+    assert np.isclose(intensity, 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2], rtol=1e-12, atol=0)
+    if intensity > 0:
+        np.testing.assert_allclose(intensity * np.array(color), rgb, rtol=1e-12, atol=1e-300)
+    else:
+        assert color == (1.0, 1.0, 1.0)
+
+
+@given(rgbs)
+def test_gltf_color_fits_the_schema_and_lux_over_683_times_color_gives_rgb(rgb):
+    lux, color = gltf_intensity_color(rgb)
+    assert all(0.0 <= c <= 1.0 for c in color)
+    if max(rgb) > 0:
+        assert max(color) == 1.0 and np.isclose(lux, 683.0 * max(rgb), rtol=1e-15)
+        np.testing.assert_allclose(lux / 683.0 * np.array(color), rgb, rtol=1e-12, atol=1e-300)
+    else:
+        assert lux == 0.0 and color == (1.0, 1.0, 1.0)
+    assert LUMENS_PER_WATT == 683.0
+
+
+@given(directions)
+def test_quaternion_takes_plus_z_to_the_direction(direction):
+    quaternion = quaternion_z_to(direction)
+    assert np.isclose(np.linalg.norm(quaternion), 1.0, atol=1e-12)
+    np.testing.assert_allclose(rotate(quaternion, (0, 0, 1)), direction, atol=1e-9)
+    np.testing.assert_allclose(rotate(quaternion, (0, 0, -1)), -np.array(direction), atol=1e-9)
+
+
+def test_gltf_axes_are_blenders_turned_y_up_without_a_mirror():
+    matrix = np.array([blender_to_gltf(axis) for axis in np.eye(3)]).T
+    assert np.isclose(np.linalg.det(matrix), 1.0)
+    assert blender_to_gltf((0, 0, 1)) == (0, 1, 0)  # up is +Y
+    assert blender_to_gltf((0, -1, 0)) == (0, 0, 1)  # Blender's front view looks along +Y: glTF's +Z faces it
+
+
+def test_angle_degrees_is_the_full_diameter():
+    assert np.isclose(angle_degrees(np.pi / 2), 90.0) and angle_degrees(0.0) == 0.0
