@@ -3,7 +3,7 @@
 # dependencies declared in pyproject.toml. With --lts it also creates .venv-lts (Python 3.11 +
 # bpy 4.2, the oldest Blender the add-on supports) for the second test run, and installs
 # Debian's chromium (the report test opens the HTML page in it) when it is missing and apt-get
-# can be used.
+# can be used, and the Khronos glTF validator (npm) into .gltf-validator when npm is there.
 # Safe to run again: an environment that already has its packages is left as it is.
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -38,8 +38,21 @@ PY
     touch "$stamp"
 }
 
+install_gltf_validator() {  # the Khronos glTF validator (npm) into .gltf-validator, for the glTF tests
+    local folder=.gltf-validator version=2.0.0-dev.3.10
+    grep -qs "\"version\": \"$version\"" "$folder/node_modules/gltf-validator/package.json" && return 0
+    if ! command -v npm >/dev/null; then
+        echo "warning: npm not found: the glTF validator tests will be skipped" >&2
+        return 0
+    fi
+    echo "installing gltf-validator $version into $folder" >&2
+    npm install --prefix "$folder" --no-audit --no-fund --silent "gltf-validator@$version" >&2 ||
+        echo "warning: could not install gltf-validator; the glTF validator tests will be skipped" >&2
+}
+
 main_python=$(find_python 3.13 || find_python 3.11) || { echo "error: need Python 3.13 or 3.11 (pyenv install 3.13)" >&2; exit 1; }
 make_env .venv "$main_python" test
+install_gltf_validator
 if [ "${1:-}" = "--lts" ]; then
     lts_python=$(find_python 3.11) || { echo "error: --lts needs Python 3.11 (pyenv install 3.11)" >&2; exit 1; }
     make_env .venv-lts "$lts_python" test-lts
