@@ -11,7 +11,7 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from addon.core.light_list import write_json_atomically
+from addon.core.light_formats import write_light_list
 from addon.core.output_file import replacing, write_bytes_atomically
 from addon.core.png import write_png
 from tests.conftest import REPO
@@ -23,7 +23,10 @@ DOCUMENT = {"format": "median-cut-lights", "version": 1, "source": {"path": "", 
             "lights": [{"direction": [1.0, 0.0, 0.0], "rgb": [1.0, 2.0, 3.0], "strength": 1.859, "color": [0.5, 1.1, 1.6],
                         "solid_angle": 1.0, "angle": 1.0, "region": [0, 0, 1, 1], "centroid_px": [0.5, 0.5]}]}
 WRITERS = {
-    "lights.json": lambda path: write_json_atomically(path, DOCUMENT),
+    "lights.json": lambda path: write_light_list(path, DOCUMENT),
+    "lights.usda": lambda path: write_light_list(path, DOCUMENT),
+    "lights.usdc": lambda path: write_light_list(path, DOCUMENT),
+    "lights.glb": lambda path: write_light_list(path, DOCUMENT),
     "regions.png": lambda path: write_png(path, np.zeros((2, 4, 3), np.uint8)),
 }
 
@@ -109,10 +112,10 @@ def test_a_read_only_file_is_refused_as_open_would(tmp_path):
 
 def test_the_command_line_gives_its_outputs_the_umask_mode(tmp_path):
     probe = write_exr(tmp_path / "probe.exr", np.random.default_rng(1).random((16, 32, 3)))
-    outputs = [tmp_path / name for name in ("lights.json", "regions.png")]
+    outputs = [tmp_path / name for name in ("lights.json", "lights.gltf", "lights.usda", "regions.png")]
     with umask(0o027):
         for output in outputs[:-1]:
             result = subprocess.run([sys.executable, "-m", "addon", "extract", probe, "-n", "4", "-o", output,
                                      "--overlay", outputs[-1]], cwd=REPO, capture_output=True, text=True, timeout=120)
             assert result.returncode == 0, result.stderr
-    assert [mode(output) for output in outputs] == [0o640] * 2
+    assert [mode(output) for output in outputs] == [0o640] * 4
