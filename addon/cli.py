@@ -13,7 +13,8 @@ import time
 
 from .core.extract import METHODS, extract_lights
 from .core.irradiance import ProbeIrradiance, irradiance_error
-from .core.light_list import light_list_document, write_json_atomically
+from .core.light_formats import FORMATS, chosen_format, write_light_list
+from .core.light_list import light_list_document
 from .core.overlay import overlay_png_pixels
 from .core.png import write_png
 from .core.probe import ProbeError, prepare_radiance
@@ -41,9 +42,10 @@ def build_parser():
         description="Median Cut Lights: turn a lat-long HDR light probe into directional (sun) lights.")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     extract = commands.add_parser(
-        "extract", help="split a probe into N lights and write the light-list JSON",
+        "extract", help="split a probe into N lights and write them as light-list JSON, USD or glTF",
         description="Split a lat-long probe into N equal-energy regions (Debevec's median cut) and write "
-                    "one light per region as light-list JSON (see README, 'Light-list JSON').",
+                    "one light per region as light-list JSON (see README, 'Light-list JSON'), USD or glTF 2.0 "
+                    "(README, 'USD and glTF').",
         epilog="Directions are Blender world space (Z up, image centre along +X); rgb and strength are "
                "a Blender sun's irradiance in W/m^2. The irradiance error printed and stored in the JSON "
                "compares the lights' diffuse irradiance with the probe's over 1000 normals (luminance, "
@@ -55,7 +57,11 @@ def build_parser():
                               "sunrise, sunset)")
     extract.add_argument("-n", "--count", type=int, default=64,
                          help="number of lights, any integer from 1 to the pixel count (default 64)")
-    extract.add_argument("-o", "--output", required=True, help="light-list JSON to write")
+    extract.add_argument("-o", "--output", required=True,
+                         help="the file to write; its suffix picks the format: .json (light-list JSON), .usda, "
+                              ".usd or .usdc (USD, needs usd-core), .gltf or .glb (glTF 2.0); any other is JSON")
+    extract.add_argument("--format", choices=sorted(FORMATS),
+                         help="write this format whatever the output's suffix")
     extract.add_argument("--overlay", metavar="PNG", help="also write the probe with every region and centroid drawn")
     extract.add_argument("--method", choices=sorted(METHODS), default="median-cut",
                          help="median-cut (Debevec 2006: equal-energy halves) or variance (Viriyothai & "
@@ -74,6 +80,7 @@ def run_extract(arguments):
     outputs = [arguments.output] + ([arguments.overlay] if arguments.overlay else [])
     for path in outputs:
         require_writable(path)
+    output_format = chosen_format(arguments.output, arguments.format)
     if not arguments.strength >= 0.0:
         raise ProbeError(f"--strength must be a non-negative number, got {arguments.strength}")
     started = time.perf_counter()
@@ -90,7 +97,7 @@ def run_extract(arguments):
         if arguments.overlay:
             write_png(arguments.overlay, overlay_png_pixels(radiance, light_set))
             written.append(arguments.overlay)
-        write_json_atomically(arguments.output, document)
+        write_light_list(arguments.output, document, output_format)
     except BaseException:
         for path in written:
             os.unlink(path)
