@@ -22,4 +22,5 @@ def test_built_extension_installs_and_runs(tmp_path, bundled_probe):
     assert report["module_file"].startswith(str(user))  # the installed copy, not the source tree
     assert report["operator_module"].startswith("bl_ext.user_default.median_cut_lights")
     assert report["result"] == ["FINISHED"] and report["lamps"] == 16
+    assert report["exports"] == {"lights.gltf": ["FINISHED"], "lights.usda": ["FINISHED"]}
     assert report["wheel_folders"], "the OpenEXR wheel was not installed with the extension"

@@ -46,7 +46,8 @@ def test_usd_irradiance_angles_and_orientation_read_back_with_pxr(tmp_path, docu
     stage, lights = usd_lights(path)
     assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
     assert stage.GetDefaultPrim().GetPath() == Sdf.Path("/MedianCutLights")
-    assert [prim.GetParent().GetPath() for prim, *_ in lights] == [Sdf.Path("/MedianCutLights")] * document["count"]
+    parents = [prim.GetParent().GetPath() for prim, *_ in lights]
+    assert parents == [Sdf.Path("/MedianCutLights")] * document["count"]
     np.testing.assert_allclose(sum(intensity * color for _, intensity, color, _, _ in lights),
                                document["total_rgb"], rtol=1e-6)
     for (prim, intensity, color, angle, direction), light in zip(lights, document["lights"]):

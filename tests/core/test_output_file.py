@@ -20,8 +20,8 @@ from tests.exr_files import write_exr
 DOCUMENT = {"format": "median-cut-lights", "version": 1, "source": {"path": "", "width": 2, "height": 1, "sha256": ""},
             "method": "median-cut", "count": 1, "strength_scale": 1.0, "rotation_euler_deg": [0, 0, 0],
             "total_rgb": [1.0, 2.0, 3.0],
-            "lights": [{"direction": [1.0, 0.0, 0.0], "rgb": [1.0, 2.0, 3.0], "strength": 1.859, "color": [0.5, 1.1, 1.6],
-                        "solid_angle": 1.0, "angle": 1.0, "region": [0, 0, 1, 1], "centroid_px": [0.5, 0.5]}]}
+            "lights": [{"direction": [1.0, 0.0, 0.0], "rgb": [1.0, 2.0, 3.0], "strength": 1.859,
+                        "color": [0.5, 1.1, 1.6], "solid_angle": 1.0, "angle": 1.0, "region": [0, 0, 1, 1], "centroid_px": [0.5, 0.5]}]}
 WRITERS = {
     "lights.json": lambda path: write_light_list(path, DOCUMENT),
     "lights.usda": lambda path: write_light_list(path, DOCUMENT),

@@ -1,0 +1,148 @@
+"""Export as USD and glTF from Blender, read back by Blender's own importers and by pxr; relative
+paths, file modes, and a USD choice that says why it is unavailable."""
+
+import json
+import math
+import os
+import stat
+import sys
+from types import SimpleNamespace
+
+import bpy
+import numpy as np
+import pytest
+from mathutils import Vector
+
+from addon.blender.operators.export_lights import WORLD_OT_median_cut_lights_export, format_items
+from addon.core.light_list import read_light_list
+from tests.light_list_checks import usd_lights
+
+from .worlds import environment_world
+
+
+@pytest.fixture
+def constellation(empty_file, bundled_probe, tmp_path):
+    """16 lamps of the forest HDRI with region-size suns, and their light list as the JSON export."""
+    environment_world(empty_file, bundled_probe("forest.exr"))
+    assert bpy.ops.world.median_cut_lights(count=16, shadow_softness="REGION") == {"FINISHED"}
+    bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / "lights.json"))
+    return read_light_list(tmp_path / "lights.json")
+
+
+def imported_suns():
+    """(direction the light comes from, energy, colour, angle) of every sun, by name."""
+    suns = sorted((obj for obj in bpy.data.objects if obj.type == "LIGHT" and obj.data.type == "SUN"),
+                  key=lambda obj: obj.name)
+    return [(np.array(-(obj.matrix_world.to_3x3() @ Vector((0, 0, -1))).normalized()), obj.data.energy,
+             np.array(obj.data.color), obj.data.angle) for obj in suns]
+
+
+@pytest.mark.parametrize("name", ["lights.gltf", "lights.glb"])
+def test_blenders_gltf_importer_gives_back_our_directions_and_irradiance(constellation, tmp_path, name):
+    assert bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / name)) == {"FINISHED"}
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    assert bpy.ops.import_scene.gltf(filepath=str(tmp_path / name)) == {"FINISHED"}
+    suns = imported_suns()
+    assert len(suns) == constellation["count"] == 16
+    for (direction, energy, color, _), light in zip(suns, constellation["lights"]):
+        np.testing.assert_allclose(direction, light["direction"], atol=1e-5)
+        np.testing.assert_allclose(energy * color, light["rgb"], rtol=1e-5)
+        assert np.isclose(energy, max(light["rgb"]), rtol=1e-5)  # glTF's colour has its largest channel at 1
+        assert np.isclose(energy * (color @ (0.2126, 0.7152, 0.0722)), light["strength"], rtol=1e-5)
+    assert bpy.context.scene["total_rgb"].to_list() == pytest.approx(constellation["total_rgb"], rel=1e-12)
+
+
+def test_pxr_reads_our_operators_usd(constellation, tmp_path):
+    assert bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / "lights.usda")) == {"FINISHED"}
+    _, lights = usd_lights(tmp_path / "lights.usda")
+    np.testing.assert_allclose(sum(intensity * color for _, intensity, color, _, _ in lights),
+                               constellation["total_rgb"], rtol=1e-6)
+    np.testing.assert_allclose([angle for *_, angle, _ in lights],
+                               [math.degrees(light["angle"]) for light in constellation["lights"]], rtol=1e-6)
+
+
+def test_blenders_usd_importer_makes_suns_four_times_brighter_and_twice_as_wide(constellation, tmp_path):
+    """What users get when Blender imports our (correct) USD: it multiplies intensity by 4 and reads
+    inputs:angle as half the sun's angle. Its exporter does the reverse, measured on our lamps."""
+    suns = sorted((obj.data.energy, obj.data.angle) for obj in bpy.data.objects if obj.type == "LIGHT")
+    bpy.ops.wm.usd_export(filepath=str(tmp_path / "by_blender.usda"))
+    _, exported = usd_lights(tmp_path / "by_blender.usda")
+    assert len(exported) == len(suns) == 16
+    for (energy, sun_angle), (intensity, angle) in zip(suns, sorted((i, a) for _, i, _, a, _ in exported)):
+        assert np.isclose(intensity, energy / 4, rtol=1e-6)
+        assert np.isclose(angle, math.degrees(sun_angle) / 2, rtol=1e-5)
+
+    assert bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / "lights.usda")) == {"FINISHED"}
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    assert bpy.ops.wm.usd_import(filepath=str(tmp_path / "lights.usda")) == {"FINISHED"}
+    suns = imported_suns()
+    assert len(suns) == 16
+    for (direction, energy, color, angle), light in zip(suns, constellation["lights"]):
+        np.testing.assert_allclose(direction, light["direction"], atol=1e-5)
+        assert np.isclose(energy / light["strength"], 4.0, rtol=1e-6)
+        np.testing.assert_allclose(color, light["color"], rtol=1e-6)
+        assert np.isclose(angle / light["angle"], 2.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize("name, fmt, starts", [("lights.dat", "GLTF", b'{\n "asset"'), ("lights.dat", "USD", b"#usda"),
+                                               ("lights.usda", "JSON", b'{\n "format"')])
+def test_format_option_overrides_the_suffix(constellation, tmp_path, name, fmt, starts):
+    assert bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / name), format=fmt) == {"FINISHED"}
+    assert (tmp_path / name).read_bytes().startswith(starts)
+
+
+def test_relative_path_is_next_to_the_saved_blend_file(constellation, tmp_path):
+    (tmp_path / "project").mkdir()
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "project" / "scene.blend"))
+    assert bpy.ops.world.median_cut_lights_export(filepath="//lights.json") == {"FINISHED"}
+    assert bpy.ops.world.median_cut_lights_export(filepath="//lights.glb") == {"FINISHED"}
+    assert sorted(os.listdir(tmp_path / "project")) == ["lights.glb", "lights.json", "scene.blend"]
+    assert read_light_list(tmp_path / "project" / "lights.json")["count"] == 16
+
+
+def test_relative_path_in_an_unsaved_file_is_refused_in_one_line(constellation, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    before = {path: os.path.exists(path) and os.stat(path).st_mtime for path in ("/lights.json", "lights.json")}
+    with pytest.raises(RuntimeError) as refused:
+        bpy.ops.world.median_cut_lights_export(filepath="//lights.json")
+    message = str(refused.value).strip()
+    assert "\n" not in message and "//lights.json is relative to the .blend file, which is not saved yet" in message
+    assert {path: os.path.exists(path) and os.stat(path).st_mtime for path in before} == before
+
+
+def test_export_modes_follow_the_umask_and_the_replaced_file(constellation, tmp_path):
+    previous = os.umask(0o022)
+    try:
+        for name in ("new.json", "new.usda", "new.gltf"):
+            bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / name))
+            assert stat.S_IMODE(os.stat(tmp_path / name).st_mode) == 0o644
+        (tmp_path / "private.glb").write_bytes(b"")
+        os.chmod(tmp_path / "private.glb", 0o600)
+        bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / "private.glb"))
+        assert stat.S_IMODE(os.stat(tmp_path / "private.glb").st_mode) == 0o600
+        assert (tmp_path / "private.glb").read_bytes().startswith(b"glTF")
+    finally:
+        os.umask(previous)
+
+
+def test_usd_without_pxr_is_shown_unavailable_and_refused(constellation, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pxr.UsdLux", None)  # as if this Blender had no pxr
+    descriptions = {identifier: description for identifier, _, description, _ in format_items(None, None)}
+    assert descriptions["USD"].startswith("Unavailable: writing USD needs the pxr module")
+    assert not descriptions["GLTF"].startswith("Unavailable")
+    for arguments in ({"filepath": str(tmp_path / "lights.usda")}, {"filepath": str(tmp_path / "x"), "format": "USD"}):
+        with pytest.raises(RuntimeError, match="writing USD needs the pxr module"):
+            bpy.ops.world.median_cut_lights_export(**arguments)
+    assert sorted(os.listdir(tmp_path)) == ["lights.json"]
+    assert bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / "lights.gltf")) == {"FINISHED"}
+
+
+@pytest.mark.parametrize("path, fmt, expected_path", [
+    ("/a/lights.json", "USD", "/a/lights.usda"), ("/a/lights.glb", "JSON", "/a/lights.json"),
+    ("/a/lights", "GLTF", "/a/lights.gltf"), ("/a/lights.usdc", "USD", "/a/lights.usdc"),
+])
+def test_file_browser_check_gives_the_name_the_formats_suffix(path, fmt, expected_path):
+    operator = SimpleNamespace(filepath=path, format=fmt)
+    changed = WORLD_OT_median_cut_lights_export.check(operator, None)
+    assert (operator.filepath, changed) == (expected_path, path != expected_path)
+
