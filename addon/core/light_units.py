@@ -51,10 +51,11 @@ def quaternion_z_to(direction):
     """Unit quaternion (w, x, y, z) of the shortest rotation taking +Z to the unit ``direction``."""
     x, y, z = np.asarray(direction, np.float64) / np.linalg.norm(direction)
     quaternion = np.array([1.0 + z, -y, x, 0.0])  # w = 1 + Z.d, axis Z x d: half the angle, once normalised
-    length = np.linalg.norm(quaternion)
-    if length == 0.0:
+    largest = np.max(np.abs(quaternion))
+    if largest == 0.0:
         return 0.0, 1.0, 0.0, 0.0  # d = -Z exactly: half a turn about X
-    return tuple(float(c) for c in quaternion / length)
+    quaternion /= largest  # first, so that squaring tiny components near -Z cannot underflow
+    return tuple(float(c) for c in quaternion / np.linalg.norm(quaternion))
 
 
 def blender_to_gltf(vector):

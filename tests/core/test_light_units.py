@@ -1,7 +1,7 @@
 """The conversion of a light into USD's and glTF's numbers: every format multiplies back to rgb."""
 
 import numpy as np
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from addon.core.light_units import (LUMENS_PER_WATT, angle_degrees, blender_to_gltf, gltf_intensity_color,
@@ -44,6 +44,7 @@ def test_gltf_color_fits_the_schema_and_lux_over_683_times_color_gives_rgb(rgb):
 
 
 @given(directions)
+@example((0.0, 3.387390313040884e-161, -1.0))  # squaring the tiny axis would underflow
 def test_quaternion_takes_plus_z_to_the_direction(direction):
     quaternion = quaternion_z_to(direction)
     assert np.isclose(np.linalg.norm(quaternion), 1.0, atol=1e-12)
