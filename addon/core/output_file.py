@@ -8,7 +8,8 @@ reader never sees half a file and a failure leaves nothing behind. Around that r
 - a file being replaced keeps its mode (and its owner and group, where we may set them), as writing
   into it would; one we may not write to is refused, as ``open()`` would refuse it;
 - a symbolic link is written through: its target is replaced and the link stays;
-- a target that is not a regular file (``/dev/null``, a FIFO) is written into, never renamed over.
+- a target that is not a regular file (``/dev/null``, a FIFO) is written into, never renamed over
+  (its temporary file is then made in the system's temporary folder).
 
 A hard-linked file is replaced by a new file: its other names keep the old contents.
 """
@@ -18,6 +19,7 @@ import os
 import secrets
 import shutil
 import stat
+import tempfile
 from contextlib import contextmanager
 
 
@@ -29,10 +31,12 @@ def replacing(path, suffix=""):
     existing = _existing_stat(target)
     if existing is not None and not os.access(target, os.W_OK):
         raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), os.fspath(path))
-    temporary, new_file_mode = _create_temporary(os.path.dirname(target), suffix)
+    special = existing is not None and not stat.S_ISREG(existing.st_mode)
+    folder = tempfile.gettempdir() if special else os.path.dirname(target)  # one may not write in /dev
+    temporary, new_file_mode = _create_temporary(folder, suffix)
     try:
         yield temporary
-        if existing is not None and not stat.S_ISREG(existing.st_mode):
+        if special:
             with open(temporary, "rb") as source, open(target, "wb") as destination:
                 shutil.copyfileobj(source, destination)
             os.unlink(temporary)
