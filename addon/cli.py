@@ -15,7 +15,8 @@ import time
 from .core.extract import METHODS, extract_lights
 from .core.irradiance import ProbeIrradiance, irradiance_error
 from .core.horizon import horizon_is_a_row
-from .core.light_list import light_list_document, write_json_atomically
+from .core.light_formats import FORMATS, chosen_format, write_light_list
+from .core.light_list import light_list_document
 from .core.lights import SUN_ANGLE_RULES
 from .core.overlay import overlay_png_pixels
 from .core.png import write_png
@@ -80,11 +81,11 @@ def build_parser():
         description="Median Cut Lights: turn a lat-long HDR light probe into directional (sun) lights.")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     extract = commands.add_parser(
-        "extract", help="split a probe into N lights and write the light-list JSON",
+        "extract", help="split a probe into N lights and write them as light-list JSON, USD or glTF",
         description="Split a lat-long probe into N equal-energy regions (Debevec's median cut) and write "
-                    "one light per region as light-list JSON (see README, 'Light-list JSON'). Several "
-                    "probes are lit together, as Add/Mix Shaders of their Backgrounds would: their "
-                    "weighted sum is split.",
+                    "one light per region as light-list JSON (see README, 'Light-list JSON'), USD or glTF 2.0 "
+                    "(README, 'USD and glTF'). Several probes are lit together, as Add/Mix Shaders of their "
+                    "Backgrounds would: their weighted sum is split.",
         epilog="Directions are Blender world space (Z up, image centre along +X); rgb and strength are "
                "a Blender sun's irradiance in W/m^2. The irradiance error printed and stored in the JSON "
                "compares the lights' diffuse irradiance with the probe's over 1000 normals (luminance, "
@@ -98,7 +99,11 @@ def build_parser():
                               "to the largest one's size where sizes differ")
     extract.add_argument("-n", "--count", type=int, default=64,
                          help="number of lights, any integer from 1 to the pixel count (default 64)")
-    extract.add_argument("-o", "--output", required=True, help="light-list JSON to write")
+    extract.add_argument("-o", "--output", required=True,
+                         help="the file to write; its suffix picks the format: .json (light-list JSON), .usda, "
+                              ".usd or .usdc (USD, needs usd-core), .gltf or .glb (glTF 2.0); any other is JSON")
+    extract.add_argument("--format", choices=sorted(FORMATS),
+                         help="write this format whatever the output's suffix")
     extract.add_argument("--overlay", metavar="PNG", help="also write the probe with every region and centroid drawn")
     extract.add_argument("--method", choices=sorted(METHODS), default="median-cut",
                          help="median-cut (Debevec 2006: equal-energy halves) or variance (Viriyothai & "
@@ -138,6 +143,7 @@ def run_extract(arguments):
     require_separate_files(probe_paths, outputs)
     for path in outputs.values():
         require_writable(path)
+    output_format = chosen_format(arguments.output, arguments.format)
     started = time.perf_counter()
     sources = [MapSource(prepare_radiance(read_probe_pixels(path), arguments.force_aspect, name=path), weight,
                          euler_xyz_matrix(arguments.rotation)) for path, weight in zip(probe_paths, weights)]
@@ -167,7 +173,7 @@ def run_extract(arguments):
         if arguments.overlay:
             write_png(arguments.overlay, overlay_png_pixels(radiance, light_set))
             written.append(arguments.overlay)
-        write_json_atomically(arguments.output, document)
+        write_light_list(arguments.output, document, output_format)
     except BaseException:
         for path in written:
             os.unlink(path)
