@@ -3,14 +3,22 @@
 A Mix Shader goes between the world's shader and each active World Output: its factor is
 Light Path "Is Camera Ray" (or the maximum with "Is Glossy Ray" when reflections keep the
 world), its first shader is left empty (no light) and its second is the user's shader.
-Cycles and EEVEE both honour it. The added nodes and the link they replaced are recorded
-on the world, so restoring puts back exactly the user's tree.
+Cycles and EEVEE both honour it (EEVEE in Blender 4.2 captures the world once, as a glossy
+ray sees it, for its diffuse and its glossy light alike, so there keeping glossy keeps both).
+
+EEVEE also extracts a sun from the world's brightest texels (world.sun_threshold): from the
+glossy capture, that would add a second, extracted sun on top of the lamps, so it is switched
+off (threshold 0) while the world's lighting is hidden.
+
+The added nodes, the link they replaced and the settings changed are recorded on the world, so
+restoring puts back exactly the user's world.
 """
 
 import json
 
 RECORD_KEY = "median_cut_lights_world"  # on the world: JSON of what hide_world_lighting changed
 NODE_PREFIX = "Median Cut Lights"
+HIDDEN_WORLD_SETTINGS = {"sun_threshold": 0.0}  # EEVEE: no sun extracted from the world
 
 
 def hide_world_lighting(world, keep_glossy=False):
@@ -18,7 +26,11 @@ def hide_world_lighting(world, keep_glossy=False):
     restore_world_lighting(world)
     tree = world.node_tree
     outputs = {node.name: node for node in (tree.get_output_node("CYCLES"), tree.get_output_node("EEVEE")) if node}
-    record = {"nodes": [], "links": []}
+    record = {"nodes": [], "links": [], "settings": {}}
+    for name, value in HIDDEN_WORLD_SETTINGS.items():
+        if hasattr(world, name):
+            record["settings"][name] = getattr(world, name)
+            setattr(world, name, value)
     for index, output in enumerate(outputs.values()):
         surface = output.inputs["Surface"]
         original = surface.links[0].from_socket if surface.is_linked else None
@@ -49,6 +61,8 @@ def restore_world_lighting(world):
     if world is None or RECORD_KEY not in world:
         return False
     record = json.loads(world[RECORD_KEY])
+    for name, value in record.get("settings", {}).items():
+        setattr(world, name, value)
     tree = world.node_tree
     for name in record["nodes"]:
         node = tree.nodes.get(name)

@@ -1,4 +1,4 @@
-"""A tiny diffuse test scene and a Cycles CPU render of it, read back as linear pixels."""
+"""A tiny diffuse test scene and a Cycles CPU or EEVEE render of it, read back as linear pixels."""
 
 import os
 
@@ -23,6 +23,19 @@ def build_diffuse_scene(scene):
     camera.rotation_euler = (Vector((0.0, 0.0, 0.5)) - camera.location).to_track_quat("-Z", "Y").to_euler()
     scene.camera = camera
     bpy.context.view_layer.update()  # matrix_world of the new camera
+
+
+def configure_eevee(scene, samples):
+    """EEVEE (its engine id in this Blender) at ``samples`` render samples, 48 x 48, float EXR output."""
+    from addon.comparison.scene import eevee_engine_id
+
+    scene.render.engine = eevee_engine_id()
+    scene.eevee.taa_render_samples = samples
+    scene.render.resolution_x = scene.render.resolution_y = RESOLUTION
+    scene.render.resolution_percentage = 100
+    settings = scene.render.image_settings
+    settings.file_format = "OPEN_EXR"
+    settings.color_depth = "32"
 
 
 def configure_cycles(scene, samples):

@@ -451,3 +451,32 @@ def test_a_render_with_nan_pixels_is_a_failure_not_a_nan_in_results_json(tmp_pat
     assert entries[0]["error"] is None and entries[0]["image"] == "renders/reference.png"
     assert entries[1]["error"] == "the render holds NaN or infinite pixels" and entries[1]["rel_mse"] is None
     json.dumps(entries, allow_nan=False)
+
+
+def test_eevee_is_a_row_group_of_its_own_measured_against_the_cycles_reference(tmp_path):
+    """--engines CYCLES EEVEE: one Cycles reference; EEVEE's world-lit render and its lamps are rows of an
+    EEVEE group in the page, and results.json records the EEVEE settings each render had."""
+    pytest.importorskip("bpy")
+    sky = np.full((8, 16, 3), 0.2)
+    sky[1, 5] = 400.0
+    probe = write_exr(tmp_path / "probe.exr", sky)
+    out = tmp_path / "out"
+    result = run_compare("--hdri", probe, "--engines", "CYCLES", "EEVEE", "--counts", 4, "--samples", 1,
+                         "--world-samples", 2, "--reference-samples", 4, "--resolution-percent", 5, "--scene", SCENE,
+                         "--out", out, timeout=600)
+    assert result.returncode == 0, result.stderr
+    renders = load(out)["renders"]
+    assert [(e["engine"], e["method"]) for e in renders] == [
+        ("CYCLES", "reference"), ("CYCLES", "world"), ("CYCLES", "lamps"), ("EEVEE", "world"), ("EEVEE", "lamps")]
+    eevee = {e["method"]: e for e in renders if e["engine"] == "EEVEE"}
+    for entry in eevee.values():
+        assert entry["engine_settings"]["samples"] == 1 and entry["rel_mse"] is not None
+        assert entry["engine_settings"]["engine_id"].startswith("BLENDER_EEVEE")
+    assert eevee["world"]["engine_settings"]["sun_threshold"] > 0  # EEVEE's own world lighting, sun extraction on
+    lamps = eevee["lamps"]["engine_settings"]
+    assert lamps["sun_threshold"] == 0 and lamps["shadowed_lamps"] == lamps["lamps"] == 4
+    assert lamps["shadow_pool_size"] == "512" and lamps["shadow_resolution_scale"] == pytest.approx(1.0)
+    page = (out / "index.html").read_text(encoding="utf-8")
+    assert re.search(r'<th class="text group" colspan="\d+">EEVEE</th>', page)
+    for label in ("EEVEE world HDRI", "EEVEE median-cut, hard", "Cycles median-cut, hard"):
+        assert page.count(label) >= 2, label

@@ -3,6 +3,7 @@
 import bpy
 
 from ..lamps import constellation_world, find_constellation, remove_constellation
+from ..render_settings import restore_render_settings
 from ..rig import remove_rig, remove_rotation_offset
 from ..world_visibility import restore_world_lighting
 
@@ -26,8 +27,10 @@ class WORLD_OT_median_cut_lights_clear(bpy.types.Operator):
             remove_rig(collection)
         removed = remove_constellation(scene)
         restored = sum(restore_world_lighting(world) + remove_rotation_offset(world) for world in worlds)
+        restored += restore_render_settings(scene)
         if not removed and not restored:
             self.report({"INFO"}, "No Median Cut Lights to clear")
         else:
-            self.report({"INFO"}, f"Removed {removed} lights" + ("; world lighting restored" if restored else ""))
+            self.report({"INFO"}, f"Removed {removed} lights" + ("; world lighting and render settings restored"
+                                                                  if restored else ""))
         return {"FINISHED"}

@@ -12,9 +12,10 @@ from ...core.light_list import light_list_document
 from ...core.mapping import rotation_euler_degrees
 from ...core.probe import ProbeError
 from ...core.world_mix import MapSource, mix_world_maps
-from ..lamps import constellation_world, create_constellation
+from ..lamps import constellation_lamps, constellation_world, create_constellation
 from ..preview import show_region_preview
 from ..properties import CORE_METHODS, LIGHT_OPTION_NAMES, SUN_ANGLE_RULES, light_options
+from ..render_settings import give_eevee_shadows
 from ..rig import build_rig, followable_hdri, remove_rotation_offset
 from ..world_probe import branches_note, find_world_probe, read_probe_pixels
 from ..world_visibility import hide_world_lighting, restore_world_lighting
@@ -78,6 +79,8 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         world_in_reflections = self.hide_world_lighting and self.keep_glossy
         collection = create_constellation(scene, light_set, SUN_ANGLE_RULES[self.shadow_softness], self.angle_scale,
                                           document, in_reflections=not world_in_reflections, world=probe.world)
+        budget = give_eevee_shadows(scene, constellation_lamps(collection),
+                                    [light.strength for light in light_set.lights])
         followed = followable_hdri(probe)
         if followed is not None:
             build_rig(scene, collection, probe.world, followed, light_set)
@@ -97,6 +100,9 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             self.report({"WARNING"}, "These lamps do not follow later changes of the world (a rig follows one HDRI, "
                                      "and this world mixes several HDRIs or colours): run Create Lights again after "
                                      "changing it")
+        if not all(budget.shadowed):
+            self.report({"WARNING"}, f"EEVEE can shadow {sum(budget.shadowed)} of these {len(budget.shadowed)} suns "
+                                     f"in its largest shadow pool ({budget.pool_mb} MB): the dimmest cast none")
         irradiance = float(luminance(light_set.total_rgb))
         self.report({"INFO"}, f"Created {len(light_set.lights)} lights from {_describe(probe)} in "
                               f"{time.perf_counter() - started:.2f} s; total irradiance {irradiance:.4g} W/m²; "

@@ -1,0 +1,78 @@
+"""Scene render settings a constellation needs, changed under a record so that Clear (and a
+re-run) put back exactly what the user had.
+
+The settings are named by their path from the scene ("eevee.shadow_pool_size"); the record
+on the scene holds each one's value from before the first change. Settings a Blender version
+lacks are skipped, so one list serves 4.2 and 5.x.
+
+EEVEE: every sun's shadow needs pages of the scene's shadow pool, and tens of suns overflow
+the default one ("Shadow buffer full": most suns then lose their shadows). The pool size, the
+shadow resolution scale and which suns cast shadows follow core.eevee_shadows' budget.
+"""
+
+import json
+
+from ..core.eevee_shadows import shadow_budget
+
+RECORD_KEY = "median_cut_lights_render_settings"  # on the scene: JSON {path: the user's value}
+
+
+def apply_render_settings(scene, values):
+    """Set every ``{path: value}`` on ``scene``, recording the user's values first."""
+    restore_render_settings(scene)
+    record = {}
+    for path, value in values.items():
+        owner, name = _owner(scene, path)
+        if owner is None:
+            continue
+        record[path] = _plain(getattr(owner, name))
+        setattr(owner, name, value)
+    if record:
+        scene[RECORD_KEY] = json.dumps(record)
+
+
+def restore_render_settings(scene):
+    """Put back what apply_render_settings changed; returns whether there was a record."""
+    if scene is None or RECORD_KEY not in scene:
+        return False
+    for path, value in json.loads(scene[RECORD_KEY]).items():
+        owner, name = _owner(scene, path)
+        if owner is not None:
+            setattr(owner, name, value)
+    del scene[RECORD_KEY]
+    return True
+
+
+def give_eevee_shadows(scene, lamps, energies):
+    """Size EEVEE's shadow pool and resolution scale for ``lamps`` (suns carrying ``energies``)
+    from the user's own settings, and switch off the shadows of the suns beyond the budget;
+    returns the core ShadowBudget."""
+    restore_render_settings(scene)
+    eevee = scene.eevee
+    budget = shadow_budget(energies, int(eevee.shadow_pool_size), eevee.shadow_resolution_scale)
+    apply_render_settings(scene, {"eevee.shadow_pool_size": str(budget.pool_mb),
+                                  "eevee.shadow_resolution_scale": budget.resolution_scale})
+    for lamp, shadowed in zip(lamps, budget.shadowed):
+        lamp.data.use_shadow = shadowed
+    return budget
+
+
+def recorded_render_settings(scene):
+    """{path: the user's value} of the settings the constellation changed, or {}."""
+    return json.loads(scene[RECORD_KEY]) if RECORD_KEY in scene else {}
+
+
+def _owner(scene, path):
+    """The object holding the last name of ``path`` and that name, or (None, name) where this Blender lacks it."""
+    *parents, name = path.split(".")
+    owner = scene
+    for parent in parents:
+        owner = getattr(owner, parent, None)
+        if owner is None:
+            return None, name
+    return (owner, name) if hasattr(owner, name) else (None, name)
+
+
+def _plain(value):
+    """A JSON-ready copy of an RNA value (enums are strings, vectors become lists)."""
+    return list(value) if hasattr(value, "__len__") and not isinstance(value, str) else value
