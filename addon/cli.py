@@ -119,4 +119,7 @@ def main(argv=None):
     except (ProbeError, OSError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
+    except MemoryError as error:  # NumPy's message says how much it needed
+        print(f"error: out of memory: {error or 'the probe needs more memory than is free'}", file=sys.stderr)
+        return 1
     return 0

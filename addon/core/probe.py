@@ -1,10 +1,54 @@
 """Turning pixels from any source into a radiance array the median cut can trust."""
 
+import os
+
 import numpy as np
 
+from .parallel import WORKERS, bands, in_threads
+
+BAND_PIXELS = 1 << 20  # pixels validated per step: the temporaries of a step stay small
 
 class ProbeError(ValueError):
     """A probe that cannot be turned into lights; the message is meant for the user."""
+
+
+def out_of_memory(what, needed_bytes):
+    """The one-line error for work that does not fit in memory, saying how much it needed."""
+    return ProbeError(f"{what} needs {needed_bytes / 2**30:.2f} GiB of memory, more than is free; "
+                      "use a smaller image or free memory")
+
+
+def allocate(shape, dtype, what):
+    """``np.empty(shape, dtype)``, refused with out_of_memory before allocating when the size
+    a file declares cannot fit (an address-space limit, or more than the machine has)."""
+    needed = int(np.prod(shape, dtype=np.float64) * np.dtype(dtype).itemsize)
+    free = free_memory_bytes()
+    if free is not None and needed > free:
+        raise out_of_memory(what, needed)
+    try:
+        return np.empty(shape, dtype)
+    except (MemoryError, ValueError):  # ValueError: larger than NumPy can index
+        raise out_of_memory(what, needed) from None
+
+
+def free_memory_bytes():
+    """What this process could still allocate, where the system says (Linux); else None."""
+    limits = []
+    try:
+        import resource
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+        if soft != resource.RLIM_INFINITY:
+            with open("/proc/self/statm") as handle:
+                limits.append(soft - int(handle.read().split()[0]) * os.sysconf("SC_PAGE_SIZE"))
+    except (ImportError, OSError, ValueError):
+        pass
+    try:
+        with open("/proc/meminfo") as handle:
+            fields = dict(line.split(":", 1) for line in handle)
+        limits.append(int(fields["MemAvailable"].split()[0]) * 1024 + int(fields["SwapFree"].split()[0]) * 1024)
+    except (OSError, KeyError, ValueError):
+        pass
+    return min(limits) if limits else None
 
 
 def prepare_radiance(pixels, force_aspect=False, name="probe"):
@@ -13,6 +57,9 @@ def prepare_radiance(pixels, force_aspect=False, name="probe"):
     One channel is taken as grey, a fourth (alpha) is dropped, negative values (ringing
     from resampling or DWA compression) are clamped to 0. NaN or infinite pixels, and an
     image with no light left at all, are refused: no light can be placed from them.
+    A contiguous float32 RGB image is cleaned in place; anything else is converted into
+    one new array. The work goes in bands of rows on all cores, so no temporary is larger
+    than a band.
     """
     pixels = np.asarray(pixels)
     if pixels.ndim == 2:
@@ -24,13 +71,22 @@ def prepare_radiance(pixels, force_aspect=False, name="probe"):
         raise ProbeError(
             f"{name}: {width}x{height} is not a 2:1 lat-long (equirectangular) image; "
             "pass --force-aspect to use it anyway")
-    rgb = pixels[:, :, :3] if pixels.shape[2] >= 3 else np.repeat(pixels, 3, axis=2)
-    rgb = np.ascontiguousarray(rgb, dtype=np.float32)
-    bad = ~np.isfinite(rgb).all(axis=2)
-    bad_count = int(np.count_nonzero(bad))
+    source = pixels[:, :, :3]
+    in_place = source.dtype == np.float32 and source.shape[2] == 3 and source.flags.c_contiguous
+    rgb = source if in_place else allocate((height, width, 3), np.float32, f"{name}: a {width}x{height} image")
+
+    def clean(rows):
+        band = rgb[rows]
+        if not in_place:
+            np.copyto(band, source[rows])  # a single channel broadcasts to grey
+        bad = int(np.count_nonzero(~np.isfinite(band).all(axis=2)))
+        np.maximum(band, 0.0, out=band)
+        return bad, bool(band.any())
+
+    results = in_threads(clean, bands(height, max(WORKERS, height * width // BAND_PIXELS)))
+    bad_count = sum(bad for bad, _ in results)
     if bad_count:
         raise ProbeError(f"{name}: {bad_count} pixel(s) are NaN or infinite")
-    np.maximum(rgb, 0.0, out=rgb)
-    if not rgb.any():
+    if not any(lit for _, lit in results):
         raise ProbeError(f"{name}: every pixel is black (0 or negative): there is no light to turn into lights")
     return rgb

@@ -101,16 +101,34 @@ def test_bad_pixels_are_counted_and_refused():
     (b"", "not an OpenEXR or Radiance"),
     (b"P6 hello", "not an OpenEXR or Radiance"),
     (b"#?RADIANCE\nFORMAT=32-bit_rle_xyze\n\n-Y 2 +X 4\n", "unsupported Radiance format"),
-    (b"#?RADIANCE\n\n-Y 2 +X 4\n\x01", "truncated"),
-    (b"v/1\x01garbage", "cannot read EXR"),
+    (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 2 +X 4\n\x01", "truncated or corrupt"),
+    (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 32000 +X 2000000\n", "not a readable Radiance"),
+    (b"v/1\x01garbage", "not a readable EXR file"),
 ])
-def test_broken_files_give_one_clear_error(tmp_path, content, message):
+def test_broken_files_give_one_clear_error(tmp_path, capfd, content, message):
     path = tmp_path / "broken.img"
     path.write_bytes(content)
     with pytest.raises(ProbeError, match=message):
         read_probe_pixels(path)
+    assert capfd.readouterr() == ("", "")
 
 
-def test_missing_file(tmp_path):
+def test_truncated_files_say_so_and_print_nothing(tmp_path, capfd, shared_probe):
+    pixels = np.ones((64, 128, 3), np.float16) * np.linspace(0, 4, 128, dtype=np.float16)[None, :, None]
+    write_exr(tmp_path / "whole.exr", {"RGB": pixels})
+    whole = (tmp_path / "whole.exr").read_bytes()
+    (tmp_path / "cut.exr").write_bytes(whole[:len(whole) * 2 // 3])
+    hdr = open(shared_probe("debevec_latlong/grace_probe_latlong.hdr"), "rb").read()
+    (tmp_path / "cut.hdr").write_bytes(hdr[:len(hdr) // 2])
+    for name in ("cut.exr", "cut.hdr"):
+        with pytest.raises(ProbeError, match="is truncated or corrupt") as refused:
+            read_probe_pixels(tmp_path / name)
+        assert "\n" not in str(refused.value)
+    assert capfd.readouterr() == ("", "")
+
+
+def test_missing_file_and_folder(tmp_path):
     with pytest.raises(ProbeError, match="no such file"):
         read_probe_pixels(tmp_path / "nope.exr")
+    with pytest.raises(ProbeError, match="is a folder, not an image file"):
+        read_probe_pixels(tmp_path)
