@@ -1,9 +1,13 @@
-"""Per-pixel light energy of a probe and its summed-area table.
+"""Per-pixel light energy of a probe, and the sums over rectangles the cuts are made from.
 
 Energy is luminance times pixel solid angle, so that a region's energy is what it
-contributes to irradiance. The table is float64 and zero-padded: entry [y, x] holds the
-energy of rows < y and columns < x, which gives any rectangle's energy in O(1) and any
-row or column prefix of a rectangle as one vector subtraction.
+contributes to irradiance. It is kept as one float32 value per pixel (a third of the
+radiance image) and summed in float64 where a cut needs it: a region's profile along one
+side (its energy per column, or per row) is one pass over the region's pixels.
+
+Memory rather than a summed-area table: a float64 table of a 16K probe is 1 GB, twice
+the energy it sums, and it is not needed - every round of a cut reads each pixel about
+once, which costs about what building the table did (README, "Speed and memory").
 """
 
 import numpy as np
@@ -12,67 +16,62 @@ from .color import luminance
 from .parallel import bands, in_threads
 from .sphere import row_solid_angles
 
+CHUNK_PIXELS = 1 << 16  # float32 pixels converted to float64 per step: they stay in cache
+
 
 class EnergyMap:
     def __init__(self, radiance):
         height, width = radiance.shape[:2]
         self.height, self.width = height, width
         self.row_solid_angle = row_solid_angles(height, width)
-        energy = luminance(radiance).astype(np.float32, copy=False)
-        energy *= self.row_solid_angle.astype(np.float32)[:, None]
-        self.energy = energy
-        self.table = summed_area_table(energy)
+        self.energy = np.empty((height, width), np.float32)
+        solid_angle = self.row_solid_angle.astype(np.float32)[:, None]
+
+        def fill(rows):
+            np.multiply(luminance(radiance[rows]).astype(np.float32, copy=False), solid_angle[rows],
+                        out=self.energy[rows])
+
+        in_threads(fill, bands(height, max(1, height * width // (1 << 20))))
 
     def region_energy(self, x0, y0, x1, y1):
-        t = self.table
-        return max(0.0, t[y1, x1] - t[y0, x1] - t[y1, x0] + t[y0, x0])
+        return float(self.column_profile(x0, y0, x1, y1).sum())
+
+    def column_profile(self, x0, y0, x1, y1, row_weights=None):
+        """Energy of each column of the rectangle (float64); with ``row_weights`` (k x H),
+        k profiles of the energy times each weight of its row."""
+        block = self.energy[y0:y1, x0:x1]
+        if row_weights is None:
+            return np.add.reduce(block, axis=0, dtype=np.float64)
+        total = np.zeros((row_weights.shape[0], x1 - x0))
+        rows_per_chunk = max(1, CHUNK_PIXELS // max(1, x1 - x0))
+        for start in range(0, y1 - y0, rows_per_chunk):
+            chunk = block[start:start + rows_per_chunk].astype(np.float64)
+            total += row_weights[:, y0 + start:y0 + start + len(chunk)] @ chunk
+        return total
+
+    def row_profile(self, x0, y0, x1, y1, column_weights=None):
+        """Energy of each row of the rectangle (float64); with ``column_weights`` (W x k),
+        rows x k profiles of the energy times each weight of its column."""
+        block = self.energy[y0:y1, x0:x1]
+        if column_weights is None:
+            return np.add.reduce(block, axis=1, dtype=np.float64)
+        total = np.empty((y1 - y0, column_weights.shape[1]))
+        rows_per_chunk = max(1, CHUNK_PIXELS // max(1, x1 - x0))
+        for start in range(0, y1 - y0, rows_per_chunk):
+            chunk = block[start:start + rows_per_chunk].astype(np.float64)
+            total[start:start + len(chunk)] = chunk @ column_weights[x0:x1]
+        return total
 
     def column_cumulative(self, x0, y0, x1, y1):
         """Energy of the rectangle left of each column boundary x0 .. x1 (0 first, total last)."""
-        band = self.table[y1, x0:x1 + 1] - self.table[y0, x0:x1 + 1]
-        return band - band[0]
+        return _cumulative(self.column_profile(x0, y0, x1, y1))
 
     def row_cumulative(self, x0, y0, x1, y1):
         """Energy of the rectangle above each row boundary y0 .. y1 (0 first, total last)."""
-        band = self.table[y0:y1 + 1, x1] - self.table[y0:y1 + 1, x0]
-        return band - band[0]
+        return _cumulative(self.row_profile(x0, y0, x1, y1))
 
 
-def summed_area_table(values):
-    """Zero-padded float64 summed-area table of an H x W array."""
-    return accumulate_down_columns(row_prefix_sums(values))
-
-
-def row_prefix_sums(values, column_weights=None):
-    """Zero-padded float64 (H+1) x (W+1) table whose entry [y+1, x] is the sum of
-    ``values[y, :x]`` (each column times ``column_weights`` when given).
-
-    Rows are accumulated in threads, one band of rows per core (smaller bands measured slower).
-    """
-    height, width = values.shape
-    table = np.zeros((height + 1, width + 1), np.float64)
-    inner = table[1:, 1:]
-
-    def accumulate_rows(rows):
-        if column_weights is None:
-            np.copyto(inner[rows], values[rows])
-        else:
-            np.multiply(values[rows], column_weights, out=inner[rows])
-        np.add.accumulate(inner[rows], axis=1, out=inner[rows])
-
-    in_threads(accumulate_rows, bands(height))
-    return table
-
-
-def accumulate_down_columns(prefix_sums, row_weights=None):
-    """Finish a summed-area table in place from ``row_prefix_sums``: scale row y's sums
-    by ``row_weights[y]`` (when given) and accumulate down the columns.
-
-    One thread, row by row: each row's vector addition streams through memory fastest,
-    and the scaling is done while the row is in cache.
-    """
-    for row in range(1, prefix_sums.shape[0]):
-        if row_weights is not None:
-            np.multiply(prefix_sums[row], row_weights[row - 1], out=prefix_sums[row])
-        np.add(prefix_sums[row], prefix_sums[row - 1], out=prefix_sums[row])
-    return prefix_sums
+def _cumulative(profile):
+    cumulative = np.zeros(len(profile) + 1)
+    np.cumsum(profile, out=cumulative[1:])
+    return cumulative

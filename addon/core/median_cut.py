@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from .parallel import in_threads
+
 
 def median_cut_regions(energy_map, count):
     """Half-open pixel rectangles (x0, y0, x1, y1), y from the top row, tiling the image."""
@@ -19,13 +21,11 @@ def median_cut_regions(energy_map, count):
         splittable = [k for k, r in enumerate(regions) if (r[2] - r[0]) * (r[3] - r[1]) > 1]
         wanted = count - len(regions)
         if wanted < len(splittable):
-            splittable.sort(key=lambda k: -energy_map.region_energy(*regions[k]))
+            energies = dict(zip(splittable, in_threads(lambda k: energy_map.region_energy(*regions[k]), splittable)))
+            splittable.sort(key=lambda k: -energies[k])
             splittable = splittable[:wanted]
-        chosen = set(splittable)
-        next_regions = []
-        for k, region in enumerate(regions):
-            next_regions.extend(split_at_median(energy_map, region) if k in chosen else (region,))
-        regions = next_regions
+        halves = dict(zip(splittable, in_threads(lambda k: split_at_median(energy_map, regions[k]), splittable)))
+        regions = [half for k, region in enumerate(regions) for half in halves.get(k, (region,))]
     return regions
 
 

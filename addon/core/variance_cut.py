@@ -19,25 +19,26 @@ scaling phi itself by sin(theta) - keeps the variance independent of where a reg
 sits in azimuth and honest for tall regions reaching towards a pole, where the pixels'
 true azimuthal spread shrinks.
 
-Every term is a rectangle sum of E, E*theta, E*theta^2, E*s, E*s*phi and E*s*phi^2
-(s = sin^2 theta), so with their summed-area tables a candidate cut costs O(1) and all
-candidates of a region are scored with a few vector operations over its prefix sums.
-E's table is the energy map's; the five others are float64 (the variance is a small
-difference of large sums): 40 bytes per pixel, 3.3x the float32 image, which puts the
-method's peak extra memory at about 4.3x the image against the median cut's 1.1x.
+Every term is a sum over the region of E, E*theta, E*theta^2, E*s, E*s*phi and E*s*phi^2
+(s = sin^2 theta). A region about to be cut gets these six moments per column (its
+energy down each column, weighted by each row's factor) and per row (across each row,
+weighted by each column's factor), each one pass over its pixels in float64; prefix sums
+of them then score every candidate cut of either axis with a few vector operations, and
+give the halves' own moments. A half keeps the profile along its parent's cut (a slice of
+the parent's), so only the other one is summed when the half is cut in its turn. Nothing
+the size of the image is made beside the energy map: the method's extra memory is the
+median cut's.
 """
 
 import heapq
 
 import numpy as np
 
-from .energy import accumulate_down_columns, row_prefix_sums
 from .median_cut import cuts_across_columns
-from .parallel import in_threads
 from .sphere import column_azimuths, row_polar_angles
 
 # Values below this fraction of the probe's total (energy, or energy x squared radians)
-# are rounding noise of the summed-area tables, not light.
+# are rounding noise of the float64 sums, not light.
 NOISE = 1e-12
 
 
@@ -50,26 +51,28 @@ def variance_cut_regions(energy_map, count):
     moments = RegionVariance(energy_map)
     finished, heap, order = [], [], 0
 
-    def add(region):
+    def add(region, sums):
         nonlocal order
         x0, y0, x1, y1 = region
         if (x1 - x0) * (y1 - y0) == 1:
             finished.append(region)
+            moments.forget(region)
             return
-        variance, energy = moments.variance_and_energy(region)
+        variance, energy = moments.variance_and_energy(region, sums)
         heapq.heappush(heap, (-variance, -energy, order, region))
         order += 1
 
-    add((0, 0, energy_map.width, energy_map.height))
+    root = (0, 0, energy_map.width, energy_map.height)
+    add(root, None)
     while len(finished) + len(heap) < count:
         region = heapq.heappop(heap)[3]
-        for half in moments.best_split(region):
-            add(half)
+        for half, sums in moments.split(region):
+            add(half, sums)
     return sorted(finished + [entry[3] for entry in heap], key=lambda r: (r[1], r[0]))
 
 
 class RegionVariance:
-    """Summed-area tables of the variance's moments, and the O(1) queries built on them."""
+    """The variance's moments of regions, from per-column and per-row profiles of the energy."""
 
     def __init__(self, energy_map):
         self.energy_map = energy_map
@@ -77,66 +80,85 @@ class RegionVariance:
         theta = row_polar_angles(height)
         # Coordinates centred on the image (|phi| < pi, |polar| < pi/2) keep the moments
         # small, so that E*x^2 - (E*x)^2/E loses as little as possible to cancellation.
-        phi = column_azimuths(width)
-        polar = theta - np.pi / 2.0
-        sin_squared = np.sin(theta) ** 2
-        energy = energy_map.energy
-
-        def azimuth_table(weights):
-            return accumulate_down_columns(row_prefix_sums(energy, weights), sin_squared)
-
-        builds = (lambda: row_weighted_tables(energy_map.table, (polar, polar * polar, sin_squared)),
-                  lambda: azimuth_table(phi), lambda: azimuth_table(phi * phi))
-        (polar_table, polar_squared_table, azimuth_weight_table), phi_table, phi_squared_table = in_threads(
-            lambda build: build(), builds)
-        # The moments, in the order _variance unpacks them: E, E*polar, E*polar^2,
-        # E*s, E*s*phi, E*s*phi^2 (polar = theta - pi/2, s = sin^2 theta).
-        self.tables = (energy_map.table, polar_table, polar_squared_table,
-                       azimuth_weight_table, phi_table, phi_squared_table)
+        self.phi = column_azimuths(width)
+        self.polar = theta - np.pi / 2.0
+        self.sin_squared = np.sin(theta) ** 2
+        self.row_weights = np.stack([np.ones(height), self.polar, self.polar ** 2, self.sin_squared])
+        self.column_weights = np.stack([np.ones(width), self.phi, self.phi ** 2], axis=1)
+        self.profiles = {}  # region -> [moments per column or None, moments per row or None]
         total = energy_map.region_energy(0, 0, width, height)
         self.energy_floor = NOISE * total
         self.variance_floor = NOISE * total * np.pi ** 2
 
-    def variance_and_energy(self, region):
-        """The region's variance and energy, each 0 when below rounding noise."""
-        x0, y0, x1, y1 = region
-        sums = np.array([t[y1, x1] - t[y0, x1] - t[y1, x0] + t[y0, x0] for t in self.tables])
+    def column_moments(self, region):
+        """6 x (x1 - x0): the moments of each column of the region, in _variance's order:
+        E, E*polar, E*polar^2, E*s, E*s*phi, E*s*phi^2 (polar = theta - pi/2, s = sin^2 theta)."""
+        kept = self.profiles.setdefault(region, [None, None])
+        if kept[0] is None:
+            x0, x1 = region[0], region[2]
+            energy, polar, polar_squared, weight = self.energy_map.column_profile(*region, self.row_weights)
+            phi = self.phi[x0:x1]
+            kept[0] = np.stack([energy, polar, polar_squared, weight, weight * phi, weight * phi * phi])
+        return kept[0]
+
+    def row_moments(self, region):
+        """6 x (y1 - y0): the moments of each row of the region, in _variance's order."""
+        kept = self.profiles.setdefault(region, [None, None])
+        if kept[1] is None:
+            y0, y1 = region[1], region[3]
+            energy, phi, phi_squared = self.energy_map.row_profile(*region, self.column_weights).T
+            polar, weight = self.polar[y0:y1], self.sin_squared[y0:y1]
+            kept[1] = np.stack([energy, energy * polar, energy * polar * polar, energy * weight, phi * weight,
+                                phi_squared * weight])
+        return kept[1]
+
+    def variance_and_energy(self, region, sums=None):
+        """The region's variance and energy, each 0 when below rounding noise; ``sums``: its
+        six moments where known (from its parent's cut)."""
+        if sums is None:
+            sums = self.column_moments(region).sum(axis=1)
         variance = float(self._variance(sums[:, None])[0])
         energy = float(sums[0])
         return (variance if variance > self.variance_floor else 0.0,
                 energy if energy > self.energy_floor else 0.0)
 
     def best_split(self, region):
-        """The two halves of the cut with the least total variance.
+        """The two halves of the cut with the least total variance."""
+        return tuple(half for half, _ in self.split(region))
+
+    def split(self, region):
+        """((half, its six moments), (other half, its moments)) of the cut with the least
+        total variance.
 
         Cuts within rounding noise of the least (all of them, in a black region) are
         ties; ties go to the region's longest side, then to the cut nearest its middle.
         """
         x0, y0, x1, y1 = region
-        axes = [(True, self._column_cut_costs(region), x1 - x0), (False, self._row_cut_costs(region), y1 - y0)]
+        columns, rows = self.column_moments(region), self.row_moments(region)
+        axes = [(True, _cumulative(columns), x1 - x0), (False, _cumulative(rows), y1 - y0)]
         if not cuts_across_columns(self.energy_map, region):
             axes.reverse()
-        least = min(costs.min() for _, costs, _ in axes if costs.size)
-        for between_columns, costs, length in axes:
-            tied = np.flatnonzero(costs <= least + self.variance_floor)
+        costs = {between_columns: self._split_costs(cumulative) for between_columns, cumulative, _ in axes}
+        least = min(cost.min() for cost in costs.values() if cost.size)
+        for between_columns, cumulative, length in axes:
+            tied = np.flatnonzero(costs[between_columns] <= least + self.variance_floor)
             if tied.size:
                 offset = 1 + int(tied[np.argmin(np.abs(tied + 1 - length / 2.0))])
                 break
+        before, total = cumulative[:, offset], cumulative[:, -1]
+        self.forget(region)
         if between_columns:
-            return (x0, y0, x0 + offset, y1), (x0 + offset, y0, x1, y1)
-        return (x0, y0, x1, y0 + offset), (x0, y0 + offset, x1, y1)
+            halves = (x0, y0, x0 + offset, y1), (x0 + offset, y0, x1, y1)
+            self.profiles[halves[0]] = [columns[:, :offset], None]
+            self.profiles[halves[1]] = [columns[:, offset:], None]
+        else:
+            halves = (x0, y0, x1, y0 + offset), (x0, y0 + offset, x1, y1)
+            self.profiles[halves[0]] = [None, rows[:, :offset]]
+            self.profiles[halves[1]] = [None, rows[:, offset:]]
+        return (halves[0], before), (halves[1], total - before)
 
-    def _column_cut_costs(self, region):
-        """Total variance of the halves for every cut between columns x0+1 .. x1-1."""
-        x0, y0, x1, y1 = region
-        bands = np.array([t[y1, x0:x1 + 1] - t[y0, x0:x1 + 1] for t in self.tables])
-        return self._split_costs(bands - bands[:, :1])
-
-    def _row_cut_costs(self, region):
-        """Total variance of the halves for every cut between rows y0+1 .. y1-1."""
-        x0, y0, x1, y1 = region
-        bands = np.array([t[y0:y1 + 1, x1] - t[y0:y1 + 1, x0] for t in self.tables])
-        return self._split_costs(bands - bands[:, :1])
+    def forget(self, region):
+        self.profiles.pop(region, None)
 
     def _split_costs(self, cumulative):
         """``cumulative``: moments (6 x boundaries) before each boundary, 0 first, total last."""
@@ -154,20 +176,8 @@ class RegionVariance:
         return np.maximum(polar_spread, 0.0) + np.maximum(phi_spread, 0.0)
 
 
-def row_weighted_tables(table, row_weights):
-    """Summed-area tables of E * w(row) for each w of ``row_weights``, from E's ``table``.
-
-    Row y's prefix sums are the difference of the table's rows y+1 and y, so no second
-    pass along the rows is needed; the difference carries the table's own rounding
-    (about 1e-16 of the total energy), no more.
-    """
-    tables = [np.empty_like(table) for _ in row_weights]
-    for weighted in tables:
-        weighted[0] = 0.0
-    row_sums = np.empty(table.shape[1])
-    for row in range(1, table.shape[0]):
-        np.subtract(table[row], table[row - 1], out=row_sums)
-        for weighted, weights in zip(tables, row_weights):
-            np.multiply(row_sums, weights[row - 1], out=weighted[row])
-            np.add(weighted[row], weighted[row - 1], out=weighted[row])
-    return tables
+def _cumulative(moments):
+    """Moments (6 x n) before each of the n + 1 boundaries, 0 first and the total last."""
+    cumulative = np.zeros((moments.shape[0], moments.shape[1] + 1))
+    np.cumsum(moments, axis=1, out=cumulative[:, 1:])
+    return cumulative

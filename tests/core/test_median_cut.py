@@ -10,7 +10,9 @@ from addon.core.median_cut import median_cut_regions
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
 from addon.core.sphere import direction_to_pixel, pixel_direction, row_solid_angles
-from tests.core.invariants import coverage, exact_total
+import math
+
+from tests.core.invariants import block_average, coverage, exact_total, generic_probes
 
 
 def assert_direction_inside_region(light, width, height):
@@ -138,3 +140,55 @@ def test_count_outside_the_pixel_range_is_refused():
         with pytest.raises(ValueError, match="between 1 and 8"):
             extract_lights(radiance, count)
     assert len(extract_lights(radiance, 8).lights) == 8
+
+
+def brute_force_median_cut(energy, count):
+    """The README's median cut from first principles: every candidate cut's halves summed
+    pixel by pixel in float64, rounds of cuts across each region's longest side on the
+    sphere, the brightest regions first in a last, partial round."""
+    energy = energy.astype(np.float64)
+    height, width = energy.shape
+    regions = [(0, 0, width, height)]
+
+    def region_energy(region):
+        x0, y0, x1, y1 = region
+        return energy[y0:y1, x0:x1].sum()
+
+    def split(region):
+        x0, y0, x1, y1 = region
+        middle_theta = math.pi * (y0 + y1) / (2.0 * height)
+        across_columns = x1 - x0 > 1 and (y1 - y0 == 1 or (x1 - x0) * (2 * math.pi / width) * math.sin(middle_theta)
+                                           >= (y1 - y0) * math.pi / height)
+        total = region_energy(region)
+        cuts = list(range(x0 + 1, x1) if across_columns else range(y0 + 1, y1))
+        before = [energy[y0:y1, x0:cut].sum() if across_columns else energy[y0:cut, x0:x1].sum() for cut in cuts]
+        imbalance = np.abs(2.0 * np.array(before) - total)
+        tied = [cuts[k] for k, value in enumerate(imbalance) if value <= imbalance.min() + 1e-12 * total]
+        middle = (x0 + x1) / 2.0 if across_columns else (y0 + y1) / 2.0
+        cut = min(tied, key=lambda cut: abs(cut - middle))
+        if across_columns:
+            return [(x0, y0, cut, y1), (cut, y0, x1, y1)]
+        return [(x0, y0, x1, cut), (x0, cut, x1, y1)]
+
+    while len(regions) < count:
+        splittable = [k for k, (x0, y0, x1, y1) in enumerate(regions) if (x1 - x0) * (y1 - y0) > 1]
+        if count - len(regions) < len(splittable):
+            splittable = sorted(splittable, key=lambda k: -region_energy(regions[k]))[:count - len(regions)]
+        regions = [half for k, region in enumerate(regions) for half in (split(region) if k in splittable else [region])]
+    return regions
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(generic_probes(max_height=10), st.data())
+def test_regions_match_a_brute_force_median_cut(radiance, data):
+    energy_map = EnergyMap(radiance)
+    count = data.draw(st.integers(1, radiance.shape[0] * radiance.shape[1]))
+    assert median_cut_regions(energy_map, count) == brute_force_median_cut(energy_map.energy, count)
+
+
+@pytest.mark.parametrize("name", ["probulator/grace.hdr", "polyhaven_1k/noon_grass_1k.hdr"])
+def test_real_probe_regions_match_a_brute_force_median_cut(shared_probe, name):
+    radiance = block_average(prepare_radiance(read_probe_pixels(shared_probe(name))), 4)
+    energy_map = EnergyMap(radiance)
+    for count in (7, 64):
+        assert median_cut_regions(energy_map, count) == brute_force_median_cut(energy_map.energy, count)

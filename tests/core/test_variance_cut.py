@@ -11,7 +11,7 @@ from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
 from addon.core.sphere import column_azimuths, pixel_direction, row_polar_angles
 from addon.core.variance_cut import RegionVariance, variance_cut_regions
-from tests.core.invariants import coverage, exact_total
+from tests.core.invariants import block_average, coverage, exact_total, generic_probes
 
 
 def brute_force_variance(energy_map, region):
@@ -137,3 +137,61 @@ def test_real_probe_invariants(shared_probe):
         assert (coverage([light.region for light in light_set.lights], *radiance.shape[:2]) == 1).all()
         expected = exact_total(radiance)
         assert np.abs(np.array(light_set.total_rgb) - expected).max() < 1e-9 * expected.max()
+
+
+def brute_force_variance_cut(energy_map, count):
+    """The docstring's variance cut from first principles: every candidate cut of either
+    axis scored by brute_force_variance of its halves, the region of largest variance cut
+    next (then the brighter, then the older), ties within rounding noise to the longest
+    side on the sphere, then to the cut nearest the middle."""
+    import heapq
+
+    energy = energy_map.energy.astype(np.float64)
+    floor_energy = 1e-12 * energy.sum()
+    floor_variance = floor_energy * np.pi ** 2
+
+    def key(region):
+        x0, y0, x1, y1 = region
+        variance, total = brute_force_variance(energy_map, region), energy[y0:y1, x0:x1].sum()
+        return (-(variance if variance > floor_variance else 0.0), -(total if total > floor_energy else 0.0))
+
+    def split(region):
+        x0, y0, x1, y1 = region
+        splits = list(every_split(region))
+        costs = np.array([sum(brute_force_variance(energy_map, half) for half in pair) for pair in splits])
+        columns = [(k, cut[0][2] - x0, x1 - x0) for k, cut in enumerate(splits) if cut[0][2] != x1]
+        rows = [(k, cut[0][3] - y0, y1 - y0) for k, cut in enumerate(splits) if cut[0][2] == x1]
+        middle_theta = np.pi * (y0 + y1) / (2.0 * energy_map.height)
+        longest_is_width = x1 - x0 > 1 and (y1 - y0 == 1 or (x1 - x0) * (2 * np.pi / energy_map.width)
+                                            * np.sin(middle_theta) >= (y1 - y0) * np.pi / energy_map.height)
+        for axis in ((columns, rows) if longest_is_width else (rows, columns)):
+            tied = [(k, offset, length) for k, offset, length in axis if costs[k] <= costs.min() + floor_variance]
+            if tied:
+                return splits[min(tied, key=lambda t: abs(t[1] - t[2] / 2.0))[0]]
+
+    finished, heap = [], []
+    for order, region in enumerate([(0, 0, energy_map.width, energy_map.height)]):
+        heapq.heappush(heap, key(region) + (order, region))
+    order = 1
+    while len(finished) + len(heap) < count:
+        for half in split(heapq.heappop(heap)[3]):
+            if (half[2] - half[0]) * (half[3] - half[1]) == 1:
+                finished.append(half)
+            else:
+                heapq.heappush(heap, key(half) + (order, half))
+                order += 1
+    return sorted(finished + [entry[3] for entry in heap], key=lambda r: (r[1], r[0]))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(generic_probes(max_height=7), st.data())
+def test_regions_match_a_brute_force_variance_cut(radiance, data):
+    energy_map = EnergyMap(radiance)
+    count = data.draw(st.integers(1, radiance.shape[0] * radiance.shape[1]))
+    assert variance_cut_regions(energy_map, count) == brute_force_variance_cut(energy_map, count)
+
+
+def test_real_probe_regions_match_a_brute_force_variance_cut(shared_probe):
+    radiance = block_average(prepare_radiance(read_probe_pixels(shared_probe("probulator/grace.hdr"))), 4)
+    energy_map = EnergyMap(radiance)
+    assert variance_cut_regions(energy_map, 24) == brute_force_variance_cut(energy_map, 24)
