@@ -6,7 +6,7 @@ import numpy as np
 
 from .parallel import WORKERS, bands, in_threads
 
-BAND_PIXELS = 1 << 20  # pixels validated per step: the temporaries of a step stay small
+BAND_PIXELS = 1 << 16  # pixels validated per step: a band stays in cache for its few passes
 
 class ProbeError(ValueError):
     """A probe that cannot be turned into lights; the message is meant for the user."""
@@ -79,9 +79,11 @@ def prepare_radiance(pixels, force_aspect=False, name="probe"):
         band = rgb[rows]
         if not in_place:
             np.copyto(band, source[rows])  # a single channel broadcasts to grey
-        bad = int(np.count_nonzero(~np.isfinite(band).all(axis=2)))
-        np.maximum(band, 0.0, out=band)
-        return bad, bool(band.any())
+        total = float(np.add.reduce(band, axis=None, dtype=np.float64))  # NaN or inf: not finite
+        bad = 0 if np.isfinite(total) else int(np.count_nonzero(~np.isfinite(band).all(axis=2)))
+        if band.min() < 0.0:
+            np.maximum(band, 0.0, out=band)
+        return bad, total > 0.0 or band.max() > 0.0
 
     results = in_threads(clean, bands(height, max(WORKERS, height * width // BAND_PIXELS)))
     bad_count = sum(bad for bad, _ in results)
