@@ -27,8 +27,7 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
         raise ProbeError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
     if lookup_matrix is None:
         lookup_matrix = euler_xyz_matrix(rotation_euler_deg)
-    energy_map = EnergyMap(radiance)
-    regions = METHODS[method](energy_map, count)
+    regions = METHODS[method](EnergyMap(radiance), count)  # the energy map is freed before the lights' sweep
     lights = region_lights(radiance, regions, np.asarray(lookup_matrix, np.float64), strength_scale)
     return LightSet(lights=lights, width=width, height=height, method=method,
                     strength_scale=float(strength_scale),

@@ -26,7 +26,7 @@ from .probe import ProbeError, allocate, free_memory_bytes, out_of_memory
 
 EXR_MAGIC = b"\x76\x2f\x31\x01"
 RADIANCE_MAGICS = (b"#?RADIANCE", b"#?RGBE")
-ROWS_PER_READ = 256  # scanlines OpenImageIO converts to float per call
+ROWS_PER_READ = 64  # scanlines OpenImageIO converts to float per call
 # OpenImageIO's orientation of an image stored as it is shown, flipped left-right, turned
 # half a turn, flipped top-bottom (Radiance's +Y / -X resolution lines).
 _FLIPS = {1: (False, False), 2: (False, True), 3: (True, True), 4: (True, False)}
