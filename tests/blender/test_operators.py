@@ -256,3 +256,17 @@ def test_panels_are_registered_in_world_properties_and_the_sidebar():
     assert world_panel.bl_label == sidebar_panel.bl_label == "Median Cut Lights"
     assert (world_panel.bl_space_type, world_panel.bl_context) == ("PROPERTIES", "world")
     assert (sidebar_panel.bl_space_type, sidebar_panel.bl_category) == ("VIEW_3D", "Lights")
+
+
+def test_running_out_of_memory_is_one_message_and_leaves_the_scene_as_it_was(empty_file, monkeypatch):
+    from addon.blender.operators import create_lights
+
+    def exhausted(*arguments, **options):
+        raise MemoryError("Unable to allocate 1.50 GiB for an array with shape (8192, 16384, 3) and data type float32")
+
+    environment_world(empty_file, generated_image("grey", np.ones((16, 32, 3), np.float32)))
+    before = scene_state(empty_file)
+    monkeypatch.setattr(create_lights, "extract_lights", exhausted)
+    with pytest.raises(RuntimeError, match=r"Out of memory: Unable to allocate 1\.50 GiB"):
+        bpy.ops.world.median_cut_lights(count=8)
+    assert scene_state(empty_file) == before

@@ -132,3 +132,47 @@ def test_help_explains_the_options():
     assert result.returncode == 0
     for option in ("--count", "--overlay", "--rotation", "--strength", "--force-aspect", "bundled:NAME"):
         assert option in result.stdout
+
+
+def run_cli_with_address_space(limit_bytes, *arguments):
+    """run_cli under an address-space limit (ulimit -v), as on a machine short of memory."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
+
+    return subprocess.run([sys.executable, "-m", "addon", *map(str, arguments)], cwd=REPO, capture_output=True,
+                          text=True, timeout=120, preexec_fn=limit)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="address-space limits and /proc are Linux's")
+def test_a_probe_larger_than_free_memory_is_one_line_saying_how_much(tmp_path):
+    huge = tmp_path / "huge.hdr"
+    with open(huge, "wb") as handle:  # a plausible size for its header: sparse, it takes no disk
+        handle.write(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 30000 +X 60000\n")
+        handle.truncate(30000 * 60000 * 4)
+    result = run_cli_with_address_space(3 * 2**30, "extract", huge, "-n", 4, "-o", tmp_path / "lights.json")
+    assert result.returncode == 1 and result.stdout == ""
+    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1
+    assert "needs 20.12 GiB of memory, more than is free" in result.stderr
+    assert "file" not in result.stderr.split(":", 2)[2]  # memory is named as the cause, not the file
+    assert sorted(os.listdir(tmp_path)) == ["huge.hdr"]
+
+
+def test_running_out_of_memory_while_extracting_is_one_line(monkeypatch, tmp_path, probe, capsys):
+    from addon import cli
+
+    def exhausted(*arguments, **options):
+        raise MemoryError("Unable to allocate 1.50 GiB for an array with shape (8192, 16384, 3) and data type float32")
+
+    monkeypatch.setattr(cli, "extract_lights", exhausted)
+    assert cli.main(["extract", str(probe), "-n", "4", "-o", str(tmp_path / "lights.json")]) == 1
+    out, err = capsys.readouterr()
+    assert out == "" and err == ("error: out of memory: Unable to allocate 1.50 GiB for an array with shape "
+                                 "(8192, 16384, 3) and data type float32\n")
+    assert not (tmp_path / "lights.json").exists()
+
+
+def test_a_folder_as_probe_is_named_a_folder(tmp_path):
+    result = run_cli("extract", tmp_path, "-n", 4, "-o", tmp_path / "lights.json")
+    assert result.returncode == 1 and result.stderr == f"error: {tmp_path}: is a folder, not an image file\n"

@@ -57,6 +57,9 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         except ProbeError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
+        except MemoryError as error:  # NumPy's message says how much it needed
+            self.report({"ERROR"}, f"Out of memory: {error or 'the world image needs more memory than is free'}")
+            return {"CANCELLED"}
         finally:
             progress.end()
         document = light_list_document(light_set, pixels.source_path, pixels.sha256, extra={
