@@ -12,7 +12,7 @@ import sys
 import time
 
 from .core.extract import METHODS, extract_lights
-from .core.irradiance import ProbeIrradiance, irradiance_error
+from .core.irradiance import CoarseCells, ProbeIrradiance, irradiance_error
 from .core.light_list import light_list_document, write_json_atomically
 from .core.overlay import overlay_png_pixels
 from .core.png import write_png
@@ -79,10 +79,12 @@ def run_extract(arguments):
     started = time.perf_counter()
     radiance = prepare_radiance(read_probe_pixels(probe_path), arguments.force_aspect, name=probe_path)
     loaded = time.perf_counter()
+    cells = CoarseCells(*radiance.shape[:2])
     light_set = extract_lights(radiance, arguments.count, method=arguments.method,
-                               rotation_euler_deg=arguments.rotation, strength_scale=arguments.strength)
+                               rotation_euler_deg=arguments.rotation, strength_scale=arguments.strength,
+                               irradiance_cells=cells)
     extracted = time.perf_counter()
-    error = irradiance_error(ProbeIrradiance(radiance), light_set)
+    error = irradiance_error(ProbeIrradiance(cells=cells), light_set)
     document = light_list_document(light_set, os.path.abspath(probe_path), file_sha256(probe_path),
                                    extra={"irradiance_error": error})
     written = []

@@ -21,6 +21,7 @@ once per probe (``ProbeIrradiance``) and can be shared through ``cached_probe_ir
 """
 
 import hashlib
+import threading
 from collections import OrderedDict
 
 import numpy as np
@@ -45,41 +46,62 @@ def fibonacci_normals(count=NORMAL_COUNT):
 
 
 class ProbeIrradiance:
-    """The probe's irradiance (luminance, image frame, strength 1) at fixed normals."""
+    """The probe's irradiance (luminance, image frame, strength 1) at fixed normals, from
+    the probe's ``radiance`` or from ``cells`` that already hold its coarse sums (filled
+    while the lights were summed: one float64 sweep over the image then serves both)."""
 
-    def __init__(self, radiance, normal_count=NORMAL_COUNT):
+    def __init__(self, radiance=None, normal_count=NORMAL_COUNT, cells=None):
         self.normals = fibonacci_normals(normal_count)
-        cell_vectors = coarse_direction_sums(radiance)
+        cell_vectors = cells.vectors() if cells is not None else coarse_direction_sums(radiance)
         self.irradiance = np.maximum(self.normals @ cell_vectors.T, 0.0).sum(axis=1)
 
 
-def coarse_direction_sums(radiance, grid_width=GRID_WIDTH, grid_height=GRID_HEIGHT):
+class CoarseCells:
     """sum Y * dw * w over each cell of a grid of at most grid_width x grid_height cells
-    tiling the image: (cells, 3) vectors whose length is at most the cell's energy.
+    tiling an H x W image, accumulated from float64 luminance rows given in any order, from
+    any thread.
 
     Pixel directions separate into a row factor (sin theta, cos theta, times dw) and a
-    column factor (cos phi, sin phi), so each band of rows is collapsed onto its columns
-    (in float64 chunks that stay in cache) and the columns by a segmented sum.
+    column factor (cos phi, sin phi), so each band of rows is collapsed onto its columns as
+    rows arrive, and the columns by a segmented sum at the end.
     """
+
+    def __init__(self, height, width, grid_width=GRID_WIDTH, grid_height=GRID_HEIGHT):
+        self.row_edges = np.linspace(0, height, min(grid_height, height) + 1).round().astype(np.int64)
+        self.column_edges = np.linspace(0, width, min(grid_width, width) + 1).round().astype(np.int64)
+        theta, self.phi = row_polar_angles(height), column_azimuths(width)
+        solid_angle = row_solid_angles(height, width)
+        self.row_factors = np.stack([solid_angle * np.sin(theta), solid_angle * np.cos(theta)])
+        self.ring_and_axial = np.zeros((len(self.row_edges) - 1, 2, width))
+        self.lock = threading.Lock()
+
+    def add(self, start, luminance_rows):
+        """Rows start .. start + len(luminance_rows) of the image's luminance (float64, H x W)."""
+        stop = start + len(luminance_rows)
+        first = int(np.searchsorted(self.row_edges, start, side="right")) - 1
+        for band in range(first, len(self.row_edges) - 1):
+            low, high = max(start, self.row_edges[band]), min(stop, self.row_edges[band + 1])
+            if low >= high:
+                break
+            partial = self.row_factors[:, low:high] @ luminance_rows[low - start:high - start]
+            with self.lock:
+                self.ring_and_axial[band] += partial
+
+    def vectors(self):
+        """(cells, 3) vectors whose length is at most the cell's energy, band by band."""
+        ring, axial = self.ring_and_axial[:, 0], self.ring_and_axial[:, 1]
+        columns = np.stack([ring * np.cos(self.phi), ring * np.sin(self.phi), axial], axis=-1)
+        return np.add.reduceat(columns, self.column_edges[:-1], axis=1).reshape(-1, 3)
+
+
+def coarse_direction_sums(radiance, grid_width=GRID_WIDTH, grid_height=GRID_HEIGHT):
+    """CoarseCells(...).vectors() of ``radiance``, in float64 chunks that stay in cache."""
     height, width = radiance.shape[:2]
-    row_edges = np.linspace(0, height, min(grid_height, height) + 1).round().astype(np.int64)
-    column_edges = np.linspace(0, width, min(grid_width, width) + 1).round().astype(np.int64)
-    theta, phi = row_polar_angles(height), column_azimuths(width)
-    solid_angle = row_solid_angles(height, width)
-    row_factors = np.stack([solid_angle * np.sin(theta), solid_angle * np.cos(theta)])
+    cells = CoarseCells(height, width, grid_width, grid_height)
     rows_per_chunk = max(1, CHUNK_PIXELS // width)
-
-    def cell_row(band):
-        ring_and_axial = np.zeros((2, width))
-        for start in range(row_edges[band], row_edges[band + 1], rows_per_chunk):
-            stop = min(start + rows_per_chunk, row_edges[band + 1])
-            chunk_luminance = luminance(radiance[start:stop].astype(np.float64))
-            ring_and_axial += np.einsum("ar,rx->ax", row_factors[:, start:stop], chunk_luminance)
-        ring, axial = ring_and_axial
-        columns = np.stack([ring * np.cos(phi), ring * np.sin(phi), axial])
-        return np.add.reduceat(columns, column_edges[:-1], axis=1).T
-
-    return np.concatenate(in_threads(cell_row, range(len(row_edges) - 1)))
+    in_threads(lambda start: cells.add(start, luminance(radiance[start:start + rows_per_chunk].astype(np.float64))),
+               range(0, height, rows_per_chunk))
+    return cells.vectors()
 
 
 def irradiance_error(probe_irradiance, light_set, lookup_matrix=None):
@@ -102,8 +124,9 @@ def irradiance_error(probe_irradiance, light_set, lookup_matrix=None):
 _cache = OrderedDict()
 
 
-def cached_probe_irradiance(radiance, key=None):
-    """ProbeIrradiance of ``radiance``, reused while among the CACHE_SIZE most recent.
+def cached_probe_irradiance(radiance, key=None, cells=None):
+    """ProbeIrradiance of ``radiance`` (from its ``cells`` when given), reused while among
+    the CACHE_SIZE most recent.
 
     ``key`` names the pixels (the file's sha256, say); by default the sha256 of the array.
     """
@@ -113,7 +136,7 @@ def cached_probe_irradiance(radiance, key=None):
     if key in _cache:
         _cache.move_to_end(key)
     else:
-        _cache[key] = ProbeIrradiance(radiance)
+        _cache[key] = ProbeIrradiance(radiance, cells=cells)
         if len(_cache) > CACHE_SIZE:
             _cache.popitem(last=False)
     return _cache[key]

@@ -48,11 +48,12 @@ class LightSet:
         return tuple(float(c) for c in np.sum([light.rgb for light in self.lights], axis=0))
 
 
-def region_lights(radiance, regions, lookup_matrix=None, strength_scale=1.0):
+def region_lights(radiance, regions, lookup_matrix=None, strength_scale=1.0, irradiance_cells=None):
     """One Light per region of a tiling. ``lookup_matrix`` M maps world directions to image
-    directions (a Mapping node's rotation), so a light's world direction is M^-1 (image direction)."""
+    directions (a Mapping node's rotation), so a light's world direction is M^-1 (image direction).
+    ``irradiance_cells`` (irradiance.CoarseCells), when given, also gets the image's luminance."""
     height, width = radiance.shape[:2]
-    moments = region_moments(radiance, regions)
+    moments = region_moments(radiance, regions, irradiance_cells)
     to_world = np.linalg.inv(lookup_matrix) if lookup_matrix is not None else np.eye(3)
     solid_angle_rows = np.concatenate([[0.0], np.cumsum(row_solid_angles(height, width))])
     lights = []
@@ -84,8 +85,9 @@ class RegionMoment:
     centroid_sum: np.ndarray  # energy-weighted sum of pixel centre coordinates (x, y)
 
 
-def region_moments(radiance, regions):
-    """RegionMoment of every region of a tiling of the image, in one threaded sweep."""
+def region_moments(radiance, regions, irradiance_cells=None):
+    """RegionMoment of every region of a tiling of the image, in one threaded sweep; each
+    chunk's float64 luminance also goes to ``irradiance_cells`` when given."""
     height, width = radiance.shape[:2]
     bounds = np.asarray(regions, dtype=np.int64).reshape(-1, 4)
     azimuth = column_azimuths(width)
@@ -100,6 +102,8 @@ def region_moments(radiance, regions):
         start, stop, members = task
         block = radiance[start:stop].astype(np.float64)
         block_luminance = block @ luma
+        if irradiance_cells is not None:
+            irradiance_cells.add(start, block_luminance)
         weights = row_weights[:, start:stop]
         results = []
         for member in members:

@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 from addon.core.color import luminance
 from addon.core.extract import METHODS, extract_lights
 from addon.core.irradiance import (
-    ProbeIrradiance, cached_probe_irradiance, coarse_direction_sums, fibonacci_normals, irradiance_error)
+    CoarseCells, ProbeIrradiance, cached_probe_irradiance, coarse_direction_sums, fibonacci_normals, irradiance_error)
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
 from addon.core.sphere import (
@@ -32,17 +32,30 @@ def test_fibonacci_normals_are_unit_even_and_deterministic():
     np.testing.assert_array_equal(normals, fibonacci_normals(1000))
 
 
-def test_coarse_cells_hold_the_exact_sums_of_their_pixels():
-    height, width = 200, 400
-    radiance = np.random.default_rng(5).random((height, width, 3)).astype(np.float32) ** 8
-    cells = coarse_direction_sums(radiance)
+def brute_force_cells(radiance):
+    """sum Y * dw * w over each cell of the 128 x 64 grid, pixel by pixel."""
+    height, width = radiance.shape[:2]
     directions = direction_from_angles(row_polar_angles(height)[:, None], column_azimuths(width)[None, :])
     energy = luminance(radiance.astype(np.float64)) * row_solid_angles(height, width)[:, None]
     row_edges = np.linspace(0, height, 65).round().astype(int)[:-1]
     column_edges = np.linspace(0, width, 129).round().astype(int)[:-1]
-    expected = np.add.reduceat(np.add.reduceat(energy[:, :, None] * directions, row_edges, axis=0),
-                               column_edges, axis=1)
-    np.testing.assert_allclose(cells, expected.reshape(-1, 3), rtol=1e-9, atol=1e-15)
+    return np.add.reduceat(np.add.reduceat(energy[:, :, None] * directions, row_edges, axis=0),
+                           column_edges, axis=1).reshape(-1, 3)
+
+
+def test_coarse_cells_hold_the_exact_sums_of_their_pixels():
+    radiance = np.random.default_rng(5).random((200, 400, 3)).astype(np.float32) ** 8
+    np.testing.assert_allclose(coarse_direction_sums(radiance), brute_force_cells(radiance), rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_cells_filled_while_the_lights_are_summed_hold_the_same_sums(method):
+    radiance = np.random.default_rng(6).random((130, 260, 3)).astype(np.float32) ** 8
+    cells = CoarseCells(130, 260)
+    light_set = extract_lights(radiance, 37, method=method, irradiance_cells=cells)
+    np.testing.assert_allclose(cells.vectors(), brute_force_cells(radiance), rtol=1e-9, atol=1e-15)
+    assert irradiance_error(ProbeIrradiance(cells=cells), light_set) == pytest.approx(
+        irradiance_error(ProbeIrradiance(radiance), light_set), rel=1e-9)
 
 
 def test_uniform_probe_has_irradiance_pi_and_many_lights_reproduce_it():

@@ -6,7 +6,7 @@ import bpy
 
 from ...core.color import luminance
 from ...core.extract import extract_lights
-from ...core.irradiance import cached_probe_irradiance, irradiance_error
+from ...core.irradiance import CoarseCells, cached_probe_irradiance, irradiance_error
 from ...core.light_list import light_list_document
 from ...core.mapping import rotation_euler_degrees, world_radiance
 from ...core.probe import ProbeError
@@ -49,10 +49,12 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             pixels = read_probe_pixels(probe.image)
             progress.update(0.5)
             radiance = world_radiance(pixels.radiance, probe.lookup_matrix)
-            light_set = _extract(probe, radiance, self.count, CORE_METHODS[self.method])
+            cells = CoarseCells(*radiance.shape[:2])  # filled while the lights are summed
+            light_set = _extract(probe, radiance, self.count, CORE_METHODS[self.method], cells)
             progress.update(0.9)
             probe_irradiance = cached_probe_irradiance(radiance, key=f"{pixels.sha256}:{radiance.shape}:"
-                                                                      f"{probe.lookup_matrix.tobytes().hex()}")
+                                                                      f"{probe.lookup_matrix.tobytes().hex()}",
+                                                       cells=cells)
             quality = irradiance_error(probe_irradiance, light_set, lookup_matrix=probe.lookup_matrix)
         except ProbeError as error:
             self.report({"ERROR"}, str(error))
@@ -86,7 +88,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         return {"FINISHED"}
 
 
-def _extract(probe, radiance, count, method):
+def _extract(probe, radiance, count, method, irradiance_cells):
     """The LightSet of a world probe (``radiance``: its pixels as the world sees them),
     refusing a world that gives no light."""
     if probe.strength <= 0.0:
@@ -94,7 +96,8 @@ def _extract(probe, radiance, count, method):
                          "the world gives no light to turn into lamps")
     return extract_lights(radiance, count, method=method,
                           rotation_euler_deg=rotation_euler_degrees(probe.lookup_matrix),
-                          lookup_matrix=probe.lookup_matrix, strength_scale=probe.strength)
+                          lookup_matrix=probe.lookup_matrix, strength_scale=probe.strength,
+                          irradiance_cells=irradiance_cells)
 
 
 class _Progress:
