@@ -34,6 +34,7 @@ NORMAL_COUNT = 1000
 GRID_WIDTH, GRID_HEIGHT = 128, 64
 CACHE_SIZE = 8
 CHUNK_PIXELS = 1 << 15  # pixels converted to float64 at a time: their 768 KB stay in cache
+CELLS_PER_STEP = 1024
 
 
 def fibonacci_normals(count=NORMAL_COUNT):
@@ -53,7 +54,10 @@ class ProbeIrradiance:
     def __init__(self, radiance=None, normal_count=NORMAL_COUNT, cells=None):
         self.normals = fibonacci_normals(normal_count)
         cell_vectors = cells.vectors() if cells is not None else coarse_direction_sums(radiance)
-        self.irradiance = np.maximum(self.normals @ cell_vectors.T, 0.0).sum(axis=1)
+        self.irradiance = np.zeros(normal_count)
+        for start in range(0, len(cell_vectors), CELLS_PER_STEP):  # normals x cells at once would be 65 MB
+            facing = self.normals @ cell_vectors[start:start + CELLS_PER_STEP].T
+            self.irradiance += np.maximum(facing, 0.0, out=facing).sum(axis=1)
 
 
 class CoarseCells:

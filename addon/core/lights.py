@@ -19,7 +19,7 @@ from .color import REC709_LUMA, luminance
 from .parallel import in_threads
 from .sphere import column_azimuths, cone_angle, pixel_direction, row_polar_angles, row_solid_angles
 
-CHUNK_PIXELS = 1 << 18  # pixels converted to float64 per step: small enough to stay in cache
+CHUNK_PIXELS = 1 << 16  # pixels converted to float64 per step: their 1.5 MB stay in cache
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Reading light probes from disk: OpenEXR through the OpenEXR library, Radiance .hdr
 through OpenImageIO.
 
-Files are recognised by their first bytes, not their names. Pixels come back as stored,
+Files are recognised by their first bytes, not their names. Pixels come back as float32,
 row 0 at the top of the picture, before any validation (see probe.prepare_radiance).
 The size a file declares is checked against free memory before its pixels are read, and
 the libraries' own messages on stdout/stderr are silenced: every failure is one ProbeError.
@@ -22,11 +22,12 @@ import sys
 import numpy as np
 
 from .parallel import WORKERS
-from .probe import ProbeError, allocate, free_memory_bytes, out_of_memory
+from .probe import ProbeError, allocate, out_of_memory
 
 EXR_MAGIC = b"\x76\x2f\x31\x01"
 RADIANCE_MAGICS = (b"#?RADIANCE", b"#?RGBE")
-ROWS_PER_READ = 64  # scanlines OpenImageIO converts to float per call
+ROWS_PER_READ = 64  # .hdr scanlines OpenImageIO converts to float per call
+EXR_ROWS_PER_READ = 256  # EXR scanlines per call: a multiple of every compression's block of lines
 # OpenImageIO's orientation of an image stored as it is shown, flipped left-right, turned
 # half a turn, flipped top-bottom (Radiance's +Y / -X resolution lines).
 _FLIPS = {1: (False, False), 2: (False, True), 3: (True, True), 4: (True, False)}
@@ -52,41 +53,50 @@ def read_probe_pixels(path):
 
 
 def read_exr(path):
-    """Level 0 of the first part of a scanline or tiled EXR: RGB(A) or luminance-only Y,
-    in the file's pixel type (half or float), decoded on all cores."""
+    """Float32 pixels of level 0 of the first part of a scanline or tiled EXR: RGB (any
+    alpha dropped) or luminance-only Y (H x W).
+
+    Read band by band, converted from half by the library on all cores straight into the
+    float32 image: a half image and its float copy are never in memory together.
+    """
     try:
+        import Imath
         import OpenEXR
     except ImportError:
         raise ProbeError(f"{path}: reading EXR needs the OpenEXR package (pip install OpenEXR)") from None
+    OpenEXR.set_global_thread_count(WORKERS)
     with native_output_silenced():
         try:
-            with OpenEXR.File(path, header_only=True) as exr:  # the header is gone once the file closes
-                (x0, y0), (x1, y1) = exr.header()["dataWindow"]
-                channel_count = len(exr.header()["channels"])
+            exr = OpenEXR.InputFile(path)
+            header = exr.header()
+            window = header["dataWindow"]
+            names = set(header["channels"])
         except Exception:  # OpenEXR raises plain RuntimeError/Exception for damaged files
             raise ProbeError(f"{path}: not a readable EXR file (its header is damaged)") from None
-        width, height = int(x1 - x0 + 1), int(y1 - y0 + 1)
-        # half pixels as stored plus the float32 RGB image they become
-        needed = width * height * (2 * channel_count + 12)
-        free = free_memory_bytes()
-        if free is not None and needed > free:
-            raise out_of_memory(f"{path}: a {width}x{height} EXR", needed)
         try:
-            with OpenEXR.File(path, num_threads=WORKERS) as exr:
-                channels = {name: channel.pixels for name, channel in exr.channels().items()}
+            return _read_exr_pixels(exr, path, window, names, Imath.PixelType(Imath.PixelType.FLOAT))
+        finally:
+            exr.close()
+
+
+def _read_exr_pixels(exr, path, window, names, float_type):
+    wanted = ["R", "G", "B"] if {"R", "G", "B"} <= names else ["Y"] if "Y" in names else None
+    if wanted is None:
+        raise ProbeError(f"{path}: EXR has no RGB or Y channels (found {', '.join(sorted(names))})")
+    width, height = window.max.x - window.min.x + 1, window.max.y - window.min.y + 1
+    what = f"{path}: a {width}x{height} EXR"
+    pixels = allocate((height, width, len(wanted)), np.float32, what)
+    for start in range(0, height, EXR_ROWS_PER_READ):
+        stop = min(start + EXR_ROWS_PER_READ, height)
+        try:
+            planes = exr.channels(wanted, float_type, window.min.y + start, window.min.y + stop - 1)
         except MemoryError:
-            raise out_of_memory(f"{path}: a {width}x{height} EXR", needed) from None
+            raise out_of_memory(what, pixels.nbytes) from None
         except Exception:
-            free = free_memory_bytes()
-            if free is not None and needed > free:
-                raise out_of_memory(f"{path}: a {width}x{height} EXR", needed) from None
             raise ProbeError(f"{path}: the EXR file is truncated or corrupt (its pixels cannot be decoded)") from None
-    for name in ("RGB", "RGBA"):
-        if name in channels:
-            return channels[name][:, :, :3]
-    if "Y" in channels:
-        return channels["Y"]
-    raise ProbeError(f"{path}: EXR has no RGB or Y channels (found {', '.join(sorted(channels))})")
+        for channel, plane in enumerate(planes):
+            pixels[start:stop, :, channel] = np.frombuffer(plane, np.float32).reshape(stop - start, width)
+    return pixels if len(wanted) == 3 else pixels[:, :, 0]
 
 
 def read_radiance(path):

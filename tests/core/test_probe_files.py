@@ -44,9 +44,9 @@ def test_exr_layouts_read_top_row_first(tmp_path, dtype, layout):
 
 def test_tiled_mipmapped_exr_reads_level_zero(shared_probe):
     pixels = read_probe_pixels(shared_probe("angular/uffizi_latlong_env-128_oiio-maketx-ref.exr"))
-    assert pixels.shape == (64, 128, 3)
+    assert pixels.shape == (64, 128, 3) and pixels.min() < 0
     radiance = prepare_radiance(pixels)
-    assert radiance.min() == 0.0 and pixels.min() < 0  # negative ringing clamped
+    assert radiance.min() == 0.0  # negative ringing clamped
 
 
 def test_angular_map_is_refused_as_not_lat_long(shared_probe):
