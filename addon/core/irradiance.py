@@ -34,7 +34,7 @@ NORMAL_COUNT = 1000
 GRID_WIDTH, GRID_HEIGHT = 128, 64
 CACHE_SIZE = 8
 CHUNK_PIXELS = 1 << 15  # pixels converted to float64 at a time: their 768 KB stay in cache
-CELLS_PER_STEP = 1024
+CELLS_PER_STEP = 2048  # normals x cells per step: 16 MB
 
 
 def fibonacci_normals(count=NORMAL_COUNT):

@@ -15,18 +15,26 @@ from .parallel import in_threads
 
 
 def median_cut_regions(energy_map, count):
-    """Half-open pixel rectangles (x0, y0, x1, y1), y from the top row, tiling the image."""
-    regions = [(0, 0, energy_map.width, energy_map.height)]
+    """Half-open pixel rectangles (x0, y0, x1, y1), y from the top row, tiling the image.
+
+    A half keeps its part of its parent's cumulative energy along the cut, so a half cut the
+    same way again needs no pass over its pixels.
+    """
+    regions = [((0, 0, energy_map.width, energy_map.height), None)]
     while len(regions) < count:
-        splittable = [k for k, r in enumerate(regions) if (r[2] - r[0]) * (r[3] - r[1]) > 1]
+        splittable = [k for k, ((x0, y0, x1, y1), _) in enumerate(regions) if (x1 - x0) * (y1 - y0) > 1]
         wanted = count - len(regions)
         if wanted < len(splittable):
-            energies = dict(zip(splittable, in_threads(lambda k: energy_map.region_energy(*regions[k]), splittable)))
+            energies = dict(zip(splittable, in_threads(lambda k: _energy(energy_map, *regions[k]), splittable)))
             splittable.sort(key=lambda k: -energies[k])
             splittable = splittable[:wanted]
-        halves = dict(zip(splittable, in_threads(lambda k: split_at_median(energy_map, regions[k]), splittable)))
-        regions = [half for k, region in enumerate(regions) for half in halves.get(k, (region,))]
-    return regions
+        halves = dict(zip(splittable, in_threads(lambda k: split_at_median(energy_map, *regions[k]), splittable)))
+        regions = [half for k, entry in enumerate(regions) for half in halves.get(k, (entry,))]
+    return [region for region, _ in regions]
+
+
+def _energy(energy_map, region, inherited):
+    return float(inherited[1][-1]) if inherited is not None else energy_map.region_energy(*region)
 
 
 def cuts_across_columns(energy_map, region):
@@ -42,13 +50,20 @@ def cuts_across_columns(energy_map, region):
     return width_radians >= height_radians
 
 
-def split_at_median(energy_map, region):
+def split_at_median(energy_map, region, inherited=None):
+    """The two halves of the region, each with (whether it was cut between columns, its
+    cumulative energy along that cut). ``inherited`` is the region's own, from its parent."""
     x0, y0, x1, y1 = region
-    if cuts_across_columns(energy_map, region):
-        cut = x0 + most_even_cut(energy_map.column_cumulative(*region))
-        return (x0, y0, cut, y1), (cut, y0, x1, y1)
-    cut = y0 + most_even_cut(energy_map.row_cumulative(*region))
-    return (x0, y0, x1, cut), (x0, cut, x1, y1)
+    across_columns = cuts_across_columns(energy_map, region)
+    if inherited is not None and inherited[0] == across_columns:
+        cumulative = inherited[1]
+    else:
+        cumulative = (energy_map.column_cumulative if across_columns else energy_map.row_cumulative)(*region)
+    offset = most_even_cut(cumulative)
+    before, after = (across_columns, cumulative[:offset + 1]), (across_columns, cumulative[offset:] - cumulative[offset])
+    if across_columns:
+        return ((x0, y0, x0 + offset, y1), before), ((x0 + offset, y0, x1, y1), after)
+    return ((x0, y0, x1, y0 + offset), before), ((x0, y0 + offset, x1, y1), after)
 
 
 def most_even_cut(cumulative):
