@@ -25,9 +25,10 @@ energy down each column, weighted by each row's factor) and per row (across each
 weighted by each column's factor), each one pass over its pixels in float64; prefix sums
 of them then score every candidate cut of either axis with a few vector operations, and
 give the halves' own moments. A half keeps the profile along its parent's cut (a slice of
-the parent's), so only the other one is summed when the half is cut in its turn. Nothing
-the size of the image is made beside the energy map: the method's extra memory is the
-median cut's.
+the parent's); the profile across the cut is summed for the smaller half only, and the
+larger half's is the parent's less the smaller's, so a cut costs a pass over its smaller
+half. Nothing the size of the image is made beside the energy map: the method's extra
+memory is the median cut's.
 """
 
 import heapq
@@ -149,12 +150,18 @@ class RegionVariance:
         self.forget(region)
         if between_columns:
             halves = (x0, y0, x0 + offset, y1), (x0 + offset, y0, x1, y1)
-            self.profiles[halves[0]] = [columns[:, :offset], None]
-            self.profiles[halves[1]] = [columns[:, offset:], None]
+            along, across, kept_index = (columns[:, :offset], columns[:, offset:]), rows, 0
         else:
             halves = (x0, y0, x1, y0 + offset), (x0, y0 + offset, x1, y1)
-            self.profiles[halves[0]] = [None, rows[:, :offset]]
-            self.profiles[halves[1]] = [None, rows[:, offset:]]
+            along, across, kept_index = (rows[:, :offset], rows[:, offset:]), columns, 1
+        # The profile across the cut: summed for the smaller half, the parent's less that for the other.
+        smaller = 0 if 2 * offset <= length else 1
+        own = (self.row_moments if between_columns else self.column_moments)(halves[smaller])
+        for index, half in enumerate(halves):
+            profiles = [None, None]
+            profiles[kept_index] = along[index]
+            profiles[1 - kept_index] = own if index == smaller else across - own
+            self.profiles[half] = profiles
         return (halves[0], before), (halves[1], total - before)
 
     def forget(self, region):
