@@ -6,7 +6,8 @@
 Probes are a real HDRI (Blender's bundled forest.exr, or ../shared/hdri's noon_grass with a
 strong sun) upsampled to each width, so the split pattern is realistic. Peak MB is the
 largest extra memory NumPy allocated during extraction (tracemalloc), beside the float32
-image; the issue's budget is 3x the image. ``--irradiance`` adds, per resolution, the time
+image (the variance method's budget is 1.5x the image). benchmarks/bench_end_to_end.py
+measures whole processes from the file on disk. ``--irradiance`` adds, per resolution, the time
 to compute the probe's irradiance at the error's normals (once per probe) and one
 irradiance_error of a light set.
 """
