@@ -127,6 +127,10 @@ def timed(command, cwd, env=None):
 
 
 def worker(kind, probe, count, method):
+    """One measurement in a process of its own; for "probe", write the probe ``probe`` of
+    width ``count`` and format ``method``."""
+    if kind == "probe":
+        return write_benchmark_probe(probe, int(count), method)
     count = int(count)
     report = operator_report(probe, count, method) if kind == "operator" else stage_report(probe, count, method)
     with open(os.environ["BENCHMARK_REPORT"], "w") as handle:
@@ -197,17 +201,24 @@ def operator_report(probe, count, method):
 
 
 def benchmark_probe(width, fmt):
-    """out/benchmark-probes/grace_WIDTH.FMT, made on first use."""
+    """out/benchmark-probes/grace_WIDTH.FMT, made on first use by a process of its own: a
+    child's peak resident memory counts what it had before exec, its parent's pages, so
+    this process stays small."""
     path = os.path.join(PROBES, f"grace_{width}.{fmt}")
-    if os.path.exists(path):
-        return path
+    if not os.path.exists(path):
+        os.makedirs(PROBES, exist_ok=True)
+        subprocess.run([sys.executable, os.path.abspath(__file__), "--worker", "probe", path, str(width), fmt],
+                       check=True)
+    return path
+
+
+def write_benchmark_probe(path, width, fmt):
     import numpy as np
 
     from addon.cli import bundled_probe
     from addon.core.probe import prepare_radiance
     from addon.core.probe_file import read_probe_pixels
 
-    os.makedirs(PROBES, exist_ok=True)
     source = prepare_radiance(read_probe_pixels(SOURCE if os.path.exists(SOURCE) else bundled_probe("forest")))
     image = upsampled(source, width)
     partial = path + ".partial"
@@ -225,7 +236,6 @@ def benchmark_probe(width, fmt):
         with OpenEXR.File(header, {"RGB": image.astype(np.float16)}) as exr:
             exr.write(partial)
     shutil.move(partial, path)
-    return path
 
 
 def upsampled(source, width):

@@ -103,9 +103,11 @@ def read_probe_pixels(image):
 
 
 def _read_exr_file(image, path):
-    """Pixels through OpenEXR when that gives exactly what Blender renders, else (None, None)."""
+    """Pixels through OpenEXR when that gives exactly what Blender renders, else (None, None).
+    An image whose pixels Blender holds already (shown in a viewport, say) is copied from
+    them instead: that is faster than decoding the file again, and the same values."""
     colorspace = image.colorspace_settings
-    if image.is_dirty or not (colorspace.is_data or colorspace.name in SCENE_LINEAR_SPACES):
+    if image.is_dirty or image.has_data or not (colorspace.is_data or colorspace.name in SCENE_LINEAR_SPACES):
         return None, None
     with open(path, "rb") as handle:
         if not handle.read(4).startswith(EXR_MAGIC):

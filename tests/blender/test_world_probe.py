@@ -149,6 +149,19 @@ def test_exr_through_openexr_matches_blenders_own_pixels(tmp_path):
     np.testing.assert_allclose(through_blender.radiance, rgb, rtol=1e-6)
 
 
+def test_exr_whose_pixels_blender_holds_is_copied_from_them(tmp_path):
+    rgb = np.random.default_rng(3).random((16, 32, 3), dtype=np.float32).astype(np.float16)
+    path = write_exr(tmp_path / "probe.exr", rgb)
+    image = bpy.data.images.load(path)
+    from_file = read_probe_pixels(image)
+    image.pixels[0]  # Blender loads the pixels, as a viewport showing the world does
+    assert image.has_data
+    held = read_probe_pixels(image)
+    assert (from_file.reader, held.reader) == ("OpenEXR", "image.pixels") and held.source_path == path
+    assert np.array_equal(held.radiance, from_file.radiance)
+    assert np.array_equal(held.radiance, rgb.astype(np.float32))
+
+
 def test_exr_is_read_by_blender_where_openexr_does_not_load(tmp_path, monkeypatch):
     rgb = np.random.default_rng(2).random((16, 32, 3), dtype=np.float32)
     image = bpy.data.images.load(write_exr(tmp_path / "probe.exr", rgb))
