@@ -64,7 +64,8 @@ def read_exr(path):
         import OpenEXR
     except ImportError:
         raise ProbeError(f"{path}: reading EXR needs the OpenEXR package (pip install OpenEXR)") from None
-    OpenEXR.set_global_thread_count(WORKERS)
+    if hasattr(OpenEXR, "set_global_thread_count"):  # not in the bindings of every OpenEXR 3.x
+        OpenEXR.set_global_thread_count(WORKERS)
     with native_output_silenced():
         try:
             exr = OpenEXR.InputFile(path)
