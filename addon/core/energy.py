@@ -31,7 +31,7 @@ class EnergyMap:
             np.multiply(luminance(radiance[rows]).astype(np.float32, copy=False), solid_angle[rows],
                         out=self.energy[rows])
 
-        in_threads(fill, bands(height, max(1, height * width // (1 << 20))))
+        in_threads(fill, bands(height, max(1, height * width // CHUNK_PIXELS)))  # bands that stay in cache
 
     def region_energy(self, x0, y0, x1, y1):
         return float(self.column_profile(x0, y0, x1, y1).sum())
