@@ -86,7 +86,7 @@ def main():
     print("\n".join(stage_rows))
 
 
-STAGES = ("read", "validate", "energy map", "cut", "lights", "irradiance error", "sha256")
+STAGES = ("read", "validate", "energy map", "cut", "lights and irradiance cells", "irradiance error", "sha256")
 
 
 def run_case(kind, probe, count, method, peer):
@@ -143,7 +143,7 @@ def stage_report(probe, count, method):
 
     from addon.core.energy import EnergyMap
     from addon.core.extract import METHODS
-    from addon.core.irradiance import ProbeIrradiance, irradiance_error
+    from addon.core.irradiance import CoarseCells, ProbeIrradiance, irradiance_error
     from addon.core.lights import LightSet, region_lights
     from addon.core.probe import prepare_radiance
     from addon.core.probe_file import file_sha256, read_probe_pixels
@@ -163,11 +163,13 @@ def stage_report(probe, count, method):
     energy_map = EnergyMap(radiance)
     lap("energy map")
     regions = METHODS[method](energy_map, count)
+    del energy_map
     lap("cut")
-    lights = region_lights(radiance, regions, np.eye(3))
-    lap("lights")
+    cells = CoarseCells(*radiance.shape[:2])
+    lights = region_lights(radiance, regions, np.eye(3), irradiance_cells=cells)
+    lap("lights and irradiance cells")
     light_set = LightSet(lights, radiance.shape[1], radiance.shape[0], method, 1.0, (0.0, 0.0, 0.0))
-    irradiance_error(ProbeIrradiance(radiance), light_set)
+    irradiance_error(ProbeIrradiance(cells=cells), light_set)
     lap("irradiance error")
     file_sha256(probe)
     lap("sha256")
