@@ -13,8 +13,8 @@ import sys
 import time
 
 from .core.extract import METHODS, extract_lights
-from .core.irradiance import ProbeIrradiance, irradiance_error
 from .core.horizon import horizon_is_a_row
+from .core.irradiance import CoarseCells, ProbeIrradiance, irradiance_error
 from .core.light_formats import FORMATS, chosen_format, write_light_list
 from .core.light_list import light_list_document
 from .core.lights import SUN_ANGLE_RULES
@@ -154,11 +154,13 @@ def run_extract(arguments):
     if arguments.horizon_split and not horizon_split:
         print("warning: --rotation tilts the world's up axis, so its horizon is no row of the image: no horizon "
               "split", file=sys.stderr)
+    cells = CoarseCells(*radiance.shape[:2])
     light_set = extract_lights(radiance, arguments.count, method=arguments.method,
                                rotation_euler_deg=arguments.rotation, lookup_matrix=world.lookup_matrix,
-                               strength_scale=arguments.strength * world.strength_scale, horizon_split=horizon_split)
+                               strength_scale=arguments.strength * world.strength_scale, horizon_split=horizon_split,
+                               irradiance_cells=cells)
     extracted = time.perf_counter()
-    error = irradiance_error(ProbeIrradiance(radiance), light_set)
+    error = irradiance_error(ProbeIrradiance(cells=cells), light_set)
     largest = next(k for k, source in enumerate(sources) if source.radiance.shape[:2] == radiance.shape[:2])
     extra = {"irradiance_error": error}
     if len(sources) > 1:
@@ -224,5 +226,8 @@ def main(argv=None):
         run_extract(arguments)
     except (ProbeError, OSError) as error:
         print(f"error: {error}", file=sys.stderr)
+        return 1
+    except MemoryError as error:  # NumPy's message says how much it needed
+        print(f"error: out of memory: {error or 'the probe needs more memory than is free'}", file=sys.stderr)
         return 1
     return 0

@@ -14,7 +14,7 @@ METHODS = {"median-cut": median_cut_regions, "variance": variance_cut_regions}
 
 
 def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0, 0.0, 0.0),
-                   lookup_matrix=None, strength_scale=1.0, horizon_split=False):
+                   lookup_matrix=None, strength_scale=1.0, horizon_split=False, irradiance_cells=None):
     """Split validated radiance (H x W x 3 float32, row 0 at the top) into ``count`` lights.
 
     The probe is seen through a Mapping node rotation (``rotation_euler_deg``, Blender XYZ
@@ -22,6 +22,7 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
     world directions to image directions; ``strength_scale`` is the Background strength.
     ``horizon_split`` cuts along the world's horizon first (see horizon.py); it needs a
     lookup that keeps the up axis (check with horizon_is_a_row) and at least two lights.
+    ``irradiance_cells`` (irradiance.CoarseCells) is filled from the same sweep as the lights.
     """
     height, width = radiance.shape[:2]
     if not 1 <= count <= height * width:
@@ -37,22 +38,22 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
     lookup_matrix = np.asarray(lookup_matrix, np.float64)
     if not np.all(np.isfinite(lookup_matrix)) or np.linalg.det(lookup_matrix) == 0.0:
         raise ProbeError("the lookup matrix must be finite and invertible")
-    energy_map = EnergyMap(radiance)
-    if horizon_split:
-        if not horizon_is_a_row(lookup_matrix):
-            raise ProbeError("a horizon split needs a lookup that keeps the world's up axis (no rotation, or a "
-                             "turn about Z only); this one tilts it")
-        regions = horizon_split_regions(energy_map, count, method)
-    else:
-        regions = METHODS[method](energy_map, count)
+    if horizon_split and not horizon_is_a_row(lookup_matrix):
+        raise ProbeError("a horizon split needs a lookup that keeps the world's up axis (no rotation, or a "
+                         "turn about Z only); this one tilts it")
+    regions = _regions(EnergyMap(radiance), count, method, horizon_split)  # the energy map is freed before the sweep
     with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused just below, in one line
-        lights = region_lights(radiance, regions, lookup_matrix, strength_scale)
+        lights = region_lights(radiance, regions, lookup_matrix, strength_scale, irradiance_cells)
     if not all(np.all(np.isfinite(light.rgb)) for light in lights):
         raise ProbeError(f"strength {strength_scale:g} makes the lights' irradiance overflow to infinity; "
                          "use a smaller strength")
     return LightSet(lights=lights, width=width, height=height, method=method,
                     strength_scale=float(strength_scale),
                     rotation_euler_deg=tuple(float(a) for a in rotation_euler_deg), horizon_split=horizon_split)
+
+
+def _regions(energy_map, count, method, horizon_split):
+    return horizon_split_regions(energy_map, count, method) if horizon_split else METHODS[method](energy_map, count)
 
 
 def horizon_split_regions(energy_map, count, method):

@@ -1,49 +1,171 @@
-"""Reading light probes from disk: OpenEXR through the OpenEXR library, Radiance .hdr in NumPy.
+"""Reading light probes from disk: OpenEXR through the OpenEXR library, Radiance .hdr
+through OpenImageIO.
 
-Files are recognised by their first bytes, not their names. Pixels come back as stored,
+Files are recognised by their first bytes, not their names. Pixels come back as float32,
 row 0 at the top of the picture, before any validation (see probe.prepare_radiance).
+The size a file declares is checked against free memory before its pixels are read, and
+the libraries' own messages on stdout/stderr are silenced: every failure is one ProbeError.
+
+Why OpenImageIO for .hdr (measured, README "Speed and memory"): it decodes m * 2^(e - 136)
+exactly as Blender's loader does (a test compares them bit for bit), read band by band into
+the float32 image it needs 1.2x the image at its peak, and it was faster than the fastest
+NumPy decoder we could write. The add-on does not need it: inside Blender, .hdr worlds are
+read by Blender's own loader.
 """
 
+import contextlib
 import hashlib
+import io
 import os
+import sys
 
-from .probe import ProbeError
-from .rgbe import read_rgbe
+import numpy as np
+
+from .parallel import WORKERS
+from .probe import ProbeError, allocate, out_of_memory
 
 EXR_MAGIC = b"\x76\x2f\x31\x01"
+RADIANCE_MAGICS = (b"#?RADIANCE", b"#?RGBE")
+ROWS_PER_READ = 64  # .hdr scanlines OpenImageIO converts to float per call
+EXR_ROWS_PER_READ = 256  # EXR scanlines per call: a multiple of every compression's block of lines
+# OpenImageIO's orientation of an image stored as it is shown, flipped left-right, turned
+# half a turn, flipped top-bottom (Radiance's +Y / -X resolution lines).
+_FLIPS = {1: (False, False), 2: (False, True), 3: (True, True), 4: (True, False)}
 
 
 def read_probe_pixels(path):
     """H x W x C float pixels of an EXR or Radiance file."""
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise ProbeError(f"{path}: no such file")
-    with open(path, "rb") as handle:
-        magic = handle.read(10)
+    if os.path.isdir(path):
+        raise ProbeError(f"{path}: is a folder, not an image file")
+    try:
+        with open(path, "rb") as handle:
+            magic = handle.read(10)
+    except FileNotFoundError:
+        raise ProbeError(f"{path}: no such file") from None
+    except OSError as error:
+        raise ProbeError(f"{path}: cannot be read ({error.strerror})") from None
     if magic.startswith(EXR_MAGIC):
         return read_exr(path)
-    if magic.startswith(b"#?"):
-        return read_rgbe(path)
+    if magic.startswith(RADIANCE_MAGICS):
+        return read_radiance(path)
     raise ProbeError(f"{path}: not an OpenEXR or Radiance .hdr image")
 
 
 def read_exr(path):
-    """Level 0 of the first part of a scanline or tiled EXR: RGB(A) or luminance-only Y."""
+    """Float32 pixels of level 0 of the first part of a scanline or tiled EXR: RGB (any
+    alpha dropped) or luminance-only Y (H x W).
+
+    Read band by band, converted from half by the library on all cores straight into the
+    float32 image: a half image and its float copy are never in memory together.
+    """
     try:
+        import Imath
         import OpenEXR
     except ImportError:
         raise ProbeError(f"{path}: reading EXR needs the OpenEXR package (pip install OpenEXR)") from None
+    if hasattr(OpenEXR, "set_global_thread_count"):  # not in the bindings of every OpenEXR 3.x
+        OpenEXR.set_global_thread_count(WORKERS)
+    with native_output_silenced():
+        try:
+            exr = OpenEXR.InputFile(path)
+            header = exr.header()
+            window = header["dataWindow"]
+            names = set(header["channels"])
+        except Exception:  # OpenEXR raises plain RuntimeError/Exception for damaged files
+            raise ProbeError(f"{path}: not a readable EXR file (its header is damaged)") from None
+        try:
+            return _read_exr_pixels(exr, path, window, names, Imath.PixelType(Imath.PixelType.FLOAT))
+        finally:
+            exr.close()
+
+
+def _read_exr_pixels(exr, path, window, names, float_type):
+    wanted = ["R", "G", "B"] if {"R", "G", "B"} <= names else ["Y"] if "Y" in names else None
+    if wanted is None:
+        raise ProbeError(f"{path}: EXR has no RGB or Y channels (found {', '.join(sorted(names))})")
+    width, height = window.max.x - window.min.x + 1, window.max.y - window.min.y + 1
+    what = f"{path}: a {width}x{height} EXR"
+    pixels = allocate((height, width, len(wanted)), np.float32, what)
+    for start in range(0, height, EXR_ROWS_PER_READ):
+        stop = min(start + EXR_ROWS_PER_READ, height)
+        try:
+            planes = exr.channels(wanted, float_type, window.min.y + start, window.min.y + stop - 1)
+        except MemoryError:
+            raise out_of_memory(what, pixels.nbytes) from None
+        except Exception:
+            raise ProbeError(f"{path}: the EXR file is truncated or corrupt (its pixels cannot be decoded)") from None
+        for channel, plane in enumerate(planes):
+            pixels[start:stop, :, channel] = np.frombuffer(plane, np.float32).reshape(stop - start, width)
+    return pixels if len(wanted) == 3 else pixels[:, :, 0]
+
+
+def read_radiance(path):
+    """Float32 RGB pixels of a Radiance .hdr, row 0 at the top of the picture."""
     try:
-        with OpenEXR.File(path) as exr:
-            channels = {name: channel.pixels for name, channel in exr.channels().items()}
-    except Exception as error:  # OpenEXR raises plain RuntimeError/Exception for corrupt files
-        raise ProbeError(f"{path}: cannot read EXR ({error})") from None
-    for name in ("RGB", "RGBA"):
-        if name in channels:
-            return channels[name][:, :, :3]
-    if "Y" in channels:
-        return channels["Y"]
-    raise ProbeError(f"{path}: EXR has no RGB or Y channels (found {', '.join(sorted(channels))})")
+        import OpenImageIO
+    except ImportError:
+        raise ProbeError(f"{path}: reading .hdr needs the OpenImageIO package (pip install OpenImageIO)") from None
+    with open(path, "rb") as handle:
+        header = handle.read(1 << 16).split(b"\n\n", 1)[0]
+    for line in header.split(b"\n"):
+        if line.startswith(b"FORMAT=") and line.strip() != b"FORMAT=32-bit_rle_rgbe":
+            raise ProbeError(f"{path}: unsupported Radiance format {line.decode(errors='replace')} "
+                             "(only 32-bit_rle_rgbe)")
+    with native_output_silenced():
+        image = OpenImageIO.ImageInput.open(path)
+        if image is None:
+            raise ProbeError(f"{path}: not a readable Radiance .hdr file ({OpenImageIO.geterror().strip()})")
+        try:
+            spec = image.spec()
+            orientation = spec.get_int_attribute("Orientation", 1)
+            if orientation not in _FLIPS:
+                raise ProbeError(f"{path}: unsupported Radiance resolution line (only ±Y H ±X W)")
+            pixels = allocate((spec.height, spec.width, 3), np.float32, f"{path}: a {spec.width}x{spec.height} image")
+            flip_rows, flip_columns = _FLIPS[orientation]
+            target = pixels[::-1] if flip_rows else pixels
+            target = target[:, ::-1] if flip_columns else target
+            for start in range(0, spec.height, ROWS_PER_READ):
+                stop = min(start + ROWS_PER_READ, spec.height)
+                rows = image.read_scanlines(0, 0, start, stop, 0, 0, 3, "float")
+                if rows is None:
+                    raise ProbeError(f"{path}: the Radiance file is truncated or corrupt "
+                                     f"({image.geterror().strip() or 'unreadable scanlines'})")
+                target[start:stop] = rows
+        finally:
+            image.close()
+    return pixels
+
+
+@contextlib.contextmanager
+def native_output_silenced():
+    """Send stdout and stderr - Python's and the file descriptors beneath - to nowhere while
+    a library reads a file, so that its own reports (OpenEXR prints corrupt-chunk errors
+    from C and a warning through Python) do not reach the user; the error is reported once,
+    as a ProbeError."""
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:
+            stream.flush()
+    quiet = contextlib.ExitStack()
+    quiet.enter_context(contextlib.redirect_stdout(io.StringIO()))
+    quiet.enter_context(contextlib.redirect_stderr(io.StringIO()))
+    try:
+        saved = [os.dup(1), os.dup(2)]
+    except OSError:  # no such descriptors (an embedded interpreter): Python's streams only
+        with quiet:
+            yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        with quiet:
+            yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for descriptor in saved + [devnull]:
+            os.close(descriptor)
 
 
 def file_sha256(path):

@@ -7,7 +7,7 @@ import bpy
 from ...core.color import luminance
 from ...core.extract import extract_lights
 from ...core.horizon import horizon_is_a_row
-from ...core.irradiance import cached_probe_irradiance, irradiance_error
+from ...core.irradiance import CoarseCells, cached_probe_irradiance, irradiance_error
 from ...core.light_list import light_list_document
 from ...core.mapping import rotation_euler_degrees
 from ...core.probe import ProbeError
@@ -59,15 +59,20 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
                                                   hdri.texture.interpolation) for hdri in probe.hdris],
                                        probe.constant_rgb)
             horizon_split = self.horizon_split and horizon_is_a_row(world_map.lookup_matrix) and self.count > 1
+            cells = CoarseCells(*world_map.radiance.shape[:2])  # filled while the lights are summed
             light_set = extract_lights(world_map.radiance, self.count, method=CORE_METHODS[self.method],
                                        rotation_euler_deg=rotation_euler_degrees(world_map.lookup_matrix),
                                        lookup_matrix=world_map.lookup_matrix, strength_scale=world_map.strength_scale,
-                                       horizon_split=horizon_split)
+                                       horizon_split=horizon_split, irradiance_cells=cells)
             progress.update(0.9)
-            probe_irradiance = cached_probe_irradiance(world_map.radiance, key=_irradiance_key(probe, pixels))
+            probe_irradiance = cached_probe_irradiance(world_map.radiance, key=_irradiance_key(probe, pixels),
+                                                       cells=cells)
             quality = irradiance_error(probe_irradiance, light_set, lookup_matrix=world_map.lookup_matrix)
         except ProbeError as error:
             self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        except MemoryError as error:  # NumPy's message says how much it needed
+            self.report({"ERROR"}, f"Out of memory: {error or 'the world image needs more memory than is free'}")
             return {"CANCELLED"}
         finally:
             progress.end()
