@@ -8,6 +8,7 @@ from mathutils import Euler, Vector
 from addon.blender.lamps import COLLECTION_NAME, LAMP_KEY, constellation_document
 from tests.exr_files import write_exr
 
+from .render_scene import build_diffuse_scene, configure_cycles, render_pixels
 from .worlds import add_mapping, environment_world
 
 
@@ -74,3 +75,50 @@ def test_a_tilted_world_gets_no_horizon_split(empty_file, sky):
     assert bpy.ops.world.median_cut_lights(count=16, horizon_split=True) == {"FINISHED"}
     document = constellation_document(empty_file)
     assert document["horizon_split"] is False and len(lamps(empty_file)) == 16
+
+
+def render_world_and_lamps(scene, tmp_path, rgb, runs):
+    """The world-lit Cycles render of the tiny diffuse scene under ``rgb``, then one render per
+    operator call in ``runs`` ({name: options}); grey (channel-mean) pixels."""
+    environment_world(scene, write_exr(tmp_path / "probe.exr", rgb))
+    build_diffuse_scene(scene)
+    configure_cycles(scene, 64)
+    renders = {"world": render_pixels(scene, str(tmp_path), "world").mean(axis=2)}
+    for name, options in runs.items():
+        assert bpy.ops.world.median_cut_lights(**options) == {"FINISHED"}
+        renders[name] = render_pixels(scene, str(tmp_path), name).mean(axis=2)
+    return renders
+
+
+def test_one_spread_sun_casts_the_soft_shadow_of_the_sky_it_stands_for(empty_file, tmp_path):
+    """A dim sky with a bright patch 45 x 22 degrees wide, 35 degrees up, as one sun. The world casts
+    the sphere's shadow with a wide penumbra; a hard sun makes it sharp, a region-size sun (the whole
+    sphere) all but removes it. In the world's penumbra (30-70 % of the lit ground) the mean
+    difference, relative to the lit ground, measured 13.4 % hard, 46 % region and 5.9 % spread (5.3)."""
+    rgb = np.full((64, 128, 3), 0.02, np.float32)
+    rgb[12:20, 56:72] = 30.0
+    renders = render_world_and_lamps(empty_file, tmp_path, rgb, {
+        softness: {"count": 1, "shadow_softness": softness} for softness in ("HARD", "REGION", "SPREAD")})
+    lit = np.percentile(renders["world"], 95)
+    penumbra = (renders["world"] > 0.3 * lit) & (renders["world"] < 0.7 * lit)
+    assert penumbra.sum() > 50
+    error = {name: np.abs(renders[name] - renders["world"])[penumbra].mean() / lit for name in ("HARD", "REGION",
+                                                                                                 "SPREAD")}
+    assert error["SPREAD"] < 0.09 and error["SPREAD"] < 0.6 * error["HARD"] < error["REGION"], error
+
+
+def test_a_horizon_split_keeps_sky_light_above_the_ground(empty_file, tmp_path):
+    """A dim uniform sky (0.2) over a bright band just below the horizon (50, 4 rows), black below it.
+    Four median-cut regions straddle the horizon; each light sits at its energy's mean, which the band
+    pulls below the horizon, so no lamp lights the ground (measured: 0.0 of the world's mean). Cut at
+    the horizon, the sky keeps a lamp of its own above the ground (measured 1.13 of the world's: one
+    lamp at the zenith for the whole sky gives 2 pi 0.2 where the sky gives pi 0.2, softened by the
+    three band lamps that light the ground not at all)."""
+    rgb = np.full((64, 128, 3), 0.2, np.float32)
+    rgb[32:36] = 50.0
+    rgb[36:] = 0.0
+    renders = render_world_and_lamps(empty_file, tmp_path, rgb, {
+        "straddling": {"count": 4}, "split": {"count": 4, "horizon_split": True}})
+    world = renders["world"].mean()
+    assert renders["straddling"].mean() < 0.05 * world
+    assert 0.8 * world < renders["split"].mean() < 1.4 * world
