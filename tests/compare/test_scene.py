@@ -74,3 +74,48 @@ def test_renders_are_repeatable_and_written_whole(course, probe, tmp_path):
     seconds = blender_scene.render_exr(course, str(path))
     assert seconds > 0 and path.is_file()
     assert os.listdir(path.parent) == ["a.exr"]  # the temporary file was renamed, nothing else is left
+
+
+def test_the_diffuse_override_gives_every_object_one_grey_lambertian(course):
+    blender_scene.make_materials_diffuse(course, 0.7)
+    meshes = [obj for obj in course.objects if obj.type == "MESH"]
+    assert len(meshes) == 5  # ground, car-paint body, chrome ball, tyre, block
+    for obj in meshes:
+        assert len(obj.data.materials) == 1
+        tree = obj.data.materials[0].node_tree
+        output = next(node for node in tree.nodes if node.type == "OUTPUT_MATERIAL")
+        shader = output.inputs["Surface"].links[0].from_node
+        assert shader.type == "BSDF_DIFFUSE" and tuple(shader.inputs["Color"].default_value) == pytest.approx(
+            (0.7, 0.7, 0.7, 1.0))
+
+
+def test_the_diffuse_override_takes_the_mirror_out_of_the_chrome_ball(course, tmp_path):
+    """A small bright patch of sky where the chrome ball's centre mirrors the camera's own direction:
+    the mirror shows the patch (radiance 50, blurred over the pixel), a grey Lambertian only the light
+    the patch, the dim sky (0.05) and the ground give it. World-lit renders at 10 %, the ball's centre."""
+    from bpy_extras.object_utils import world_to_camera_view
+    from mathutils import Vector
+
+    from addon.core.sphere import direction_to_pixel
+
+    ball, camera = np.array((1.05, 0.55, 0.25)), np.array(course.camera.location)
+    towards_camera = (camera - ball) / np.linalg.norm(camera - ball)
+    x, y = direction_to_pixel(towards_camera, 32, 16)
+    sky = np.full((16, 32, 3), 0.05, np.float32)
+    sky[int(y) - 1:int(y) + 2, int(x) - 1:int(x) + 2] = 50.0
+    blender_scene.set_probe(course, write_exr(tmp_path / "sky.exr", sky), (0.0, 0.0, 0.0))
+    blender_scene.configure_render(course, "CYCLES", 16, 10)
+    width, height = blender_scene.render_resolution(course)
+    u, v, _ = world_to_camera_view(course, course.camera, Vector(ball))
+    row, column = int((1.0 - v) * height), int(u * width)
+    mirrored = read_render(course, tmp_path / "scene.exr")[row, column].mean()
+    blender_scene.make_materials_diffuse(course, 0.7)
+    diffuse = read_render(course, tmp_path / "diffuse.exr")[row, column].mean()
+    assert mirrored > 3 * diffuse, (mirrored, diffuse)  # measured 20.2 against 3.7
+
+
+def read_render(scene, path):
+    from addon.core.probe_file import read_exr
+
+    blender_scene.render_exr(scene, str(path))
+    return read_exr(str(path))[:, :, :3]
