@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from tests.conftest import REPO, SHARED_HDRI
+from tests.conftest import REPO, shared_probe_path
 
 COMPARE = os.path.join(REPO, "addon", "compare.py")
 SCENE = os.path.join(REPO, "blend_scenes", "course_scene.blend")
@@ -24,8 +24,8 @@ def small_probes():
     chrome ball at test resolutions, and their noise hides the error trend the tests check.
     """
     bpy = pytest.importorskip("bpy")
-    shared = os.path.join(SHARED_HDRI, "probulator", "uffizi.hdr")
-    if not os.path.isfile(shared):
-        pytest.skip(f"{shared} not available")
+    shared = shared_probe_path("probulator/uffizi.hdr")
+    if shared is None:
+        pytest.skip("probulator/uffizi.hdr not available")
     bundled = os.path.join(bpy.utils.system_resource("DATAFILES", path="studiolights/world"), "forest.exr")
     return [shared, bundled]

@@ -1,29 +1,16 @@
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from addon.core.energy import EnergyMap
 from addon.core.extract import extract_lights
-from addon.core.median_cut import median_cut_regions
+from addon.core.median_cut import median_cut_regions, split_at_median
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
-from addon.core.sphere import direction_to_pixel, pixel_direction, row_solid_angles
+from tests.core import oracles
 from tests.core.invariants import coverage, exact_total
-
-
-def assert_direction_inside_region(light, width, height):
-    """Within the region's longitudes (when narrower than a half turn) and within its rows or poleward."""
-    x0, y0, x1, y1 = light.region
-    x, y = direction_to_pixel(np.array(light.direction), width, height)
-    if (x1 - x0) < width / 2:
-        assert (x - x0) % width <= (x1 - x0) + 1e-6
-    middle = (y0 + y1) / 2
-    if y < y0 - 1e-6:
-        assert y0 <= middle and y < middle  # drifted up toward the north pole
-    if y > y1 + 1e-6:
-        assert y1 >= middle  # drifted down toward the south pole
 
 
 @st.composite
@@ -38,20 +25,72 @@ def probes(draw):
     return radiance, count
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FIXED_SHAPES = [(1, 2), (1, 7), (5, 1), (2, 4), (3, 6), (4, 8), (5, 9), (6, 12), (7, 14), (8, 16)]
+
+
+def fixed_probe(height, width, pattern):
+    """Deterministic small probes that exercise every rule: random light, black columns (ties),
+    one bright pixel, a uniform sky and a bright band."""
+    rng = np.random.default_rng(height * 100 + width)
+    radiance = (rng.random((height, width, 3)) ** 4 * 100.0).astype(np.float32)
+    if pattern == "black columns":
+        radiance *= (np.arange(width) % 3 == 1)[None, :, None]
+    elif pattern == "one pixel":
+        radiance[:] = 0.0
+        radiance[rng.integers(height), rng.integers(width)] = (5.0, 4.0, 3.0)
+    elif pattern == "uniform":
+        radiance[:] = 1.0
+    elif pattern == "band":
+        radiance[:] = 0.01
+        radiance[height // 3] = 50.0
+    return radiance
+
+
+def assert_extraction_matches_the_oracles(radiance, count):
+    energy_map = EnergyMap(radiance)
+    # float32 energies: 1e-6 relative, and a few float32 subnormal steps for the darkest pixels
+    np.testing.assert_allclose(energy_map.energy, oracles.pixel_energy(radiance), rtol=1e-6, atol=1e-44)
+    regions = median_cut_regions(energy_map, count)
+    oracles.assert_median_cut(energy_map.energy, regions, count, lambda region: split_at_median(energy_map, region))
+    total = float(energy_map.energy.sum(dtype=np.float64))
+    for region in regions:
+        assert energy_map.region_energy(*region) == pytest.approx(
+            oracles.rectangle_sum(energy_map.energy, region), rel=1e-12, abs=1e-12 * total)
+    light_set = extract_lights(radiance, count)
+    assert [light.region for light in light_set.lights] == regions
+    oracles.assert_lights_match(radiance, light_set)
+
+
+@pytest.mark.parametrize("pattern", ["random", "black columns", "one pixel", "uniform", "band"])
+@pytest.mark.parametrize("height, width", FIXED_SHAPES)
+def test_fixed_probes_match_the_brute_force_median_cut(height, width, pattern):
+    radiance = fixed_probe(height, width, pattern)
+    for count in sorted({1, 2, 3, 5, 8, 13, height * width // 2 + 1, height * width} - {0}):
+        if count <= height * width:
+            assert_extraction_matches_the_oracles(radiance, count)
+
+
 @given(probes())
-def test_lights_conserve_energy_and_regions_tile_the_image(case):
+def test_hypothesis_probes_match_the_brute_force_median_cut(case):
     radiance, count = case
     height, width = radiance.shape[:2]
+    assert_extraction_matches_the_oracles(radiance, count)
     light_set = extract_lights(radiance, count)
     assert len(light_set.lights) == count
     assert (coverage([l.region for l in light_set.lights], height, width) == 1).all()
-    total = exact_total(radiance)
-    assert np.allclose(light_set.total_rgb, total, rtol=1e-9, atol=1e-300)
-    for light in light_set.lights:
-        assert np.isclose(np.linalg.norm(light.direction), 1.0)
-        if light.strength > 0 and width == 2 * height:
-            assert_direction_inside_region(light, width, height)
+    assert np.allclose(light_set.total_rgb, exact_total(radiance), rtol=1e-9, atol=1e-300)
+
+
+@given(probes(), st.data())
+def test_region_energy_of_any_rectangle_is_its_pixel_sum(case, data):
+    radiance, _ = case
+    energy_map = EnergyMap(radiance)
+    x0 = data.draw(st.integers(0, energy_map.width - 1))
+    y0 = data.draw(st.integers(0, energy_map.height - 1))
+    region = (x0, y0, data.draw(st.integers(x0 + 1, energy_map.width)), data.draw(st.integers(y0 + 1, energy_map.height)))
+    total = float(energy_map.energy.sum(dtype=np.float64))
+    expected = oracles.rectangle_sum(oracles.pixel_energy(radiance), region)
+    assert energy_map.region_energy(*region) == pytest.approx(expected, rel=1e-6, abs=1e-12 * total)
 
 
 @pytest.mark.parametrize("count", [1, 2, 3, 7, 64, 100, 256])
@@ -64,9 +103,9 @@ def test_real_probes(shared_probe, name, count):
     assert len(light_set.lights) == count
     assert (coverage([l.region for l in light_set.lights], height, width) == 1).all()
     assert np.allclose(light_set.total_rgb, exact_total(radiance), rtol=1e-9)
-    for light in light_set.lights:
-        if light.strength > 0:
-            assert_direction_inside_region(light, width, height)
+    energy_map = EnergyMap(radiance)
+    oracles.assert_median_cut(energy_map.energy, [light.region for light in light_set.lights], count,
+                              lambda region: split_at_median(energy_map, region))
 
 
 @given(st.integers(2, 16), st.data())
@@ -78,8 +117,11 @@ def test_single_bright_pixel_gives_a_light_pointing_at_it(height, data):
     radiance[row, column] = (5.0, 4.0, 3.0)
     light_set = extract_lights(radiance, data.draw(st.integers(1, min(32, height * width))))
     brightest = max(light_set.lights, key=lambda light: light.strength)
-    assert np.allclose(brightest.direction, pixel_direction(column + 0.5, row + 0.5, width, height), atol=1e-6)
-    assert np.allclose(brightest.rgb, np.array([5.0, 4.0, 3.0]) * row_solid_angles(height, width)[row])
+    theta, phi = np.pi * (row + 0.5) / height, np.pi - 2 * np.pi * (column + 0.5) / width
+    pixel = (np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta))
+    assert np.allclose(brightest.direction, pixel, atol=1e-9)
+    solid_angle = (2 * np.pi / width) * (np.pi / height) * np.sin(theta)
+    assert np.allclose(brightest.rgb, np.array([5.0, 4.0, 3.0]) * solid_angle, rtol=1e-12)
     assert np.allclose(brightest.color, np.array([5.0, 4.0, 3.0]) / (0.2126 * 5 + 0.7152 * 4 + 0.0722 * 3))
     dark = [light for light in light_set.lights if light is not brightest]
     assert all(light.strength == 0 and light.color == (1.0, 1.0, 1.0) for light in dark)
@@ -120,16 +162,16 @@ def test_a_strip_one_pixel_wide_is_cut_the_other_way():
 
 
 def test_rotation_and_strength_apply_to_directions_and_energies():
-    radiance = np.random.default_rng(1).random((32, 64, 3), dtype=np.float32)
-    plain = extract_lights(radiance, 16)
-    from addon.core.sphere import euler_xyz_matrix
-    rotation = (20.0, -35.0, 110.0)
-    turned = extract_lights(radiance, 16, rotation_euler_deg=rotation, strength_scale=2.5)
-    matrix = euler_xyz_matrix(rotation)
-    for a, b in zip(plain.lights, turned.lights):
-        assert np.allclose(matrix @ np.array(b.direction), a.direction, atol=1e-12)
-        assert np.allclose(b.rgb, np.array(a.rgb) * 2.5) and b.region == a.region
-    assert turned.rotation_euler_deg == rotation and turned.strength_scale == 2.5
+    """A Mapping rotation of (90, 90, 90) degrees, worked out by hand: Rx(90) takes (x, y, z) to
+    (x, -z, y), Ry(90) to (z, y, -x), Rz(90) to (-y, x, z); applied X first, then Y, then Z:
+    (x, y, z) -> (x, -z, y) -> (y, -z, -x) -> (z, y, -x). A light's world direction is
+    R^-1 (image direction), and R^-1 takes (a, b, c) to (-c, b, a). A wrong sign of any axis or
+    the reverse order gives another matrix."""
+    radiance = np.random.default_rng(1).random((8, 16, 3), dtype=np.float32)
+    turned = extract_lights(radiance, 16, rotation_euler_deg=(90.0, 90.0, 90.0), strength_scale=2.5)
+    to_world = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    oracles.assert_lights_match(radiance, turned, to_world=to_world, strength_scale=2.5)
+    assert turned.rotation_euler_deg == (90.0, 90.0, 90.0) and turned.strength_scale == 2.5
 
 
 def test_count_outside_the_pixel_range_is_refused():

@@ -31,13 +31,26 @@ def test_direction_to_pixel_inverts_pixel_direction(x, y):
     assert np.isclose((u - x + 32) % 64 - 32, 0, atol=1e-6)
 
 
+def closed_form_xyz(rx, ry, rz):
+    """Rz Ry Rx multiplied out on paper (the Tait-Bryan X-Y-Z matrix), angles in degrees."""
+    cx, sx, cy, sy, cz, sz = (f(np.radians(a)) for a in (rx, ry, rz) for f in (np.cos, np.sin))
+    return np.array([[cy * cz, sx * sy * cz - cx * sz, cx * sy * cz + sx * sz],
+                     [cy * sz, sx * sy * sz + cx * cz, cx * sy * sz - sx * cz],
+                     [-sy, sx * cy, cx * cy]])
+
+
 @given(angles, angles, angles)
-def test_euler_matrix_is_a_rotation_applied_x_then_y_then_z(rx, ry, rz):
-    matrix = euler_xyz_matrix((rx, ry, rz))
-    assert np.allclose(matrix @ matrix.T, np.eye(3), atol=1e-12)
-    assert np.isclose(np.linalg.det(matrix), 1.0)
-    only = [euler_xyz_matrix(v) for v in ((rx, 0, 0), (0, ry, 0), (0, 0, rz))]
-    assert np.allclose(matrix, only[2] @ only[1] @ only[0])
+def test_euler_matrix_is_blenders_xyz_rotation(rx, ry, rz):
+    np.testing.assert_allclose(euler_xyz_matrix((rx, ry, rz)), closed_form_xyz(rx, ry, rz), atol=1e-12)
+
+
+def test_euler_matrices_written_out_by_hand():
+    """Rx(90): (x, y, z) -> (x, -z, y); Ry(90): -> (z, y, -x); Rz(90): -> (-y, x, z); Ry(-90): -> (-z, y, x).
+    X first, then Y, then Z: (90, 90, 90) takes (x, y, z) to (z, y, -x), (90, -90, 90) to (z, -y, x),
+    and (30, 0, 0) takes +Y to (0, cos 30, sin 30)."""
+    np.testing.assert_allclose(euler_xyz_matrix((90, 90, 90)), [[0, 0, 1], [0, 1, 0], [-1, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(euler_xyz_matrix((90, -90, 90)), [[0, 0, 1], [0, -1, 0], [1, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(euler_xyz_matrix((30, 0, 0)) @ (0, 1, 0), (0, np.sqrt(3) / 2, 0.5), atol=1e-12)
 
 
 def test_euler_z_90_turns_x_to_y():

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -9,31 +9,11 @@ from addon.core.extract import extract_lights
 from addon.core.median_cut import median_cut_regions
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
-from addon.core.sphere import column_azimuths, pixel_direction, row_polar_angles
+from addon.core.sphere import pixel_direction
 from addon.core.variance_cut import RegionVariance, variance_cut_regions
+from tests.core import oracles
 from tests.core.invariants import coverage, exact_total
-
-
-def brute_force_variance(energy_map, region):
-    """The docstring's variance, pixel by pixel: sum E (sin^2 theta (phi - phi_c)^2 + (theta - theta_c)^2)."""
-    x0, y0, x1, y1 = region
-    energy = energy_map.energy[y0:y1, x0:x1].astype(np.float64)
-    theta = row_polar_angles(energy_map.height)[y0:y1, None] * np.ones((1, x1 - x0))
-    phi = column_azimuths(energy_map.width)[None, x0:x1] * np.ones((y1 - y0, 1))
-    weight = energy * np.sin(theta) ** 2
-    if energy.sum() <= 0.0:
-        return 0.0
-    theta_centre = (energy * theta).sum() / energy.sum()
-    phi_centre = (weight * phi).sum() / weight.sum()
-    return float((weight * (phi - phi_centre) ** 2).sum() + (energy * (theta - theta_centre) ** 2).sum())
-
-
-def every_split(region):
-    x0, y0, x1, y1 = region
-    for x in range(x0 + 1, x1):
-        yield (x0, y0, x, y1), (x, y0, x1, y1)
-    for y in range(y0 + 1, y1):
-        yield (x0, y0, x1, y), (x0, y, x1, y1)
+from tests.core.test_median_cut import fixed_probe
 
 
 @st.composite
@@ -47,21 +27,36 @@ def probes(draw, max_height=10):
     return radiance
 
 
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(probes(), st.data())
-def test_exactly_count_lights_tile_the_image_and_conserve_energy(radiance, data):
+def assert_variance_cut_matches_the_oracles(radiance, count):
+    energy_map = EnergyMap(radiance)
+    regions = variance_cut_regions(energy_map, count)
+    oracles.assert_variance_cut(energy_map.energy, regions, count)
+    light_set = extract_lights(radiance, count, method="variance")
+    assert light_set.method == "variance" and sorted(light.region for light in light_set.lights) == sorted(regions)
+    oracles.assert_lights_match(radiance, light_set)
+
+
+@pytest.mark.parametrize("pattern", ["random", "black columns", "one pixel", "uniform", "band"])
+@pytest.mark.parametrize("height, width", [(1, 6), (4, 1), (3, 6), (4, 8), (5, 9), (6, 12)])
+def test_fixed_probes_match_the_brute_force_variance_cut(height, width, pattern):
+    radiance = fixed_probe(height, width, pattern)
+    for count in sorted(c for c in {1, 2, 3, 6, height * width // 2 + 1, height * width} if c <= height * width):
+        assert_variance_cut_matches_the_oracles(radiance, count)
+
+
+@settings(max_examples=60)
+@given(probes(max_height=6), st.data())
+def test_hypothesis_probes_match_the_brute_force_variance_cut(radiance, data):
     height, width = radiance.shape[:2]
     count = data.draw(st.integers(1, height * width))
+    assert_variance_cut_matches_the_oracles(radiance, count)
     light_set = extract_lights(radiance, count, method="variance")
-    assert light_set.method == "variance"
-    assert len(light_set.lights) == count
     assert (coverage([light.region for light in light_set.lights], height, width) == 1).all()
     expected = exact_total(radiance)
     scale = max(float(np.abs(expected).max()), 1e-300)
     assert np.abs(np.array(light_set.total_rgb) - expected).max() <= 1e-9 * scale
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(probes(max_height=6), st.data())
 def test_region_variance_and_best_cut_match_brute_force(radiance, data):
     energy_map = EnergyMap(radiance)
@@ -70,15 +65,40 @@ def test_region_variance_and_best_cut_match_brute_force(radiance, data):
     y0 = data.draw(st.integers(0, energy_map.height - 1))
     x1 = data.draw(st.integers(x0 + 1, energy_map.width))
     region = (x0, y0, x1, data.draw(st.integers(y0 + 1, energy_map.height)))
-    tolerance = 1e-9 * energy_map.region_energy(0, 0, energy_map.width, energy_map.height) * np.pi ** 2
+    total = float(energy_map.energy.sum(dtype=np.float64))
+    floor = oracles.TIE * total * np.pi ** 2
+    expected_variance = oracles.region_variance(energy_map.energy, region)
     variance, energy = moments.variance_and_energy(region)
-    assert variance == pytest.approx(brute_force_variance(energy_map, region), rel=1e-7, abs=tolerance)
-    assert energy == pytest.approx(energy_map.region_energy(*region), rel=1e-9, abs=tolerance)
-    if (region[2] - region[0]) * (region[3] - region[1]) > 1:
-        costs = [sum(brute_force_variance(energy_map, half) for half in split) for split in every_split(region)]
-        chosen = moments.best_split(region)
-        assert chosen in list(every_split(region))
-        assert sum(brute_force_variance(energy_map, half) for half in chosen) <= min(costs) * (1 + 1e-7) + tolerance
+    assert variance == pytest.approx(expected_variance if expected_variance > floor else 0.0, rel=1e-7, abs=floor)
+    expected_energy = oracles.rectangle_sum(oracles.pixel_energy(radiance), region)
+    assert energy == pytest.approx(expected_energy if expected_energy > oracles.TIE * total else 0.0, rel=1e-6,
+                                   abs=oracles.TIE * total)
+    if oracles.area(region) > 1:
+        assert moments.best_split(region) == oracles.variance_split(energy_map.energy, region)
+
+
+@pytest.mark.parametrize("region", [(0, 0, 32, 16), (4, 0, 28, 16), (8, 2, 24, 14)])
+def test_the_shorter_side_is_cut_where_that_separates_the_light(region):
+    """Two bright pixels one above the other in a region wider than tall (on the sphere): every cut
+    between columns leaves both in one half, the cut between their rows separates them."""
+    radiance = np.zeros((16, 32, 3), np.float32)
+    radiance[4, 15] = radiance[11, 15] = 10.0
+    energy_map = EnergyMap(radiance)
+    assert oracles.cuts_between_columns(region, 16, 32)
+    upper, lower = RegionVariance(energy_map).best_split(region)
+    x0, y0, x1, y1 = region
+    assert (upper[0], upper[2], lower[0], lower[2]) == (x0, x1, x0, x1) and 5 <= upper[3] == lower[1] <= 11
+    assert (upper, lower) == oracles.variance_split(energy_map.energy, region)
+
+
+def test_the_longer_side_wins_a_tie():
+    """Four equal pixels at the corners of a square on the sphere: cutting between the rows or
+    between the columns gives the same variance; the longer side (here the width) is cut."""
+    radiance = np.zeros((16, 32, 3), np.float32)
+    radiance[[7, 7, 8, 8], [12, 19, 12, 19]] = 1.0
+    energy_map = EnergyMap(radiance)
+    left, right = RegionVariance(energy_map).best_split((0, 0, 32, 16))
+    assert left == (0, 0, 16, 16) and right == (16, 0, 32, 16)
 
 
 def test_two_sources_get_one_light_each_where_the_median_cut_splits_the_bright_one():
