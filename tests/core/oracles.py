@@ -41,6 +41,14 @@ def pixel_directions(height, width):
     return direction(polar_angles(height)[:, None], azimuths(width)[None, :])
 
 
+def euler_xyz(rx, ry, rz):
+    """Blender's XYZ Euler rotation R = Rz Ry Rx (degrees), multiplied out on paper (Tait-Bryan X-Y-Z)."""
+    cx, sx, cy, sy, cz, sz = (f(math.radians(a)) for a in (rx, ry, rz) for f in (math.cos, math.sin))
+    return np.array([[cy * cz, sx * sy * cz - cx * sz, cx * sy * cz + sx * sz],
+                     [cy * sz, sx * sy * sz + cx * cz, cx * sy * sz - sx * cz],
+                     [-sy, sx * cy, cx * cy]])
+
+
 def pixel_energy(radiance):
     """E = Y * dw per pixel, float64."""
     height, width = radiance.shape[:2]

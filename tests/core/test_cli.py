@@ -8,8 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from addon.core.sphere import euler_xyz_matrix
+from addon.core.irradiance import ProbeIrradiance, irradiance_error
+from addon.core.lights import Light, LightSet
 from tests.conftest import REPO
+from tests.core import oracles
 from tests.exr_files import write_exr
 
 LIGHT_KEYS = {"direction", "rgb", "strength", "color", "solid_angle", "angle", "region", "centroid_px"}
@@ -39,9 +41,16 @@ def test_extract_writes_the_documented_json_and_overlay(tmp_path, probe):
     assert len(document["source"]["sha256"]) == 64 and os.path.isabs(document["source"]["path"])
     assert document["count"] == len(document["lights"]) == 20 and document["method"] == "median-cut"
     assert all(set(light) == LIGHT_KEYS for light in document["lights"])
-    error = document["irradiance_error"]
-    assert 0 <= error["rms"] <= error["max"] < 0.5 and "irradiance error rms" in result.stdout
-    assert np.allclose(np.sum([light["rgb"] for light in document["lights"]], axis=0), document["total_rgb"])
+    pixels = np.random.default_rng(3).random((32, 64, 3), dtype=np.float32)
+    pixels[4, 40] = (300.0, 250.0, 200.0)  # the fixture's probe
+    written = LightSet(lights=[Light(**{key: tuple(value) if isinstance(value, list) else value
+                                        for key, value in light.items()}) for light in document["lights"]],
+                       width=64, height=32, method="median-cut", strength_scale=1.0, rotation_euler_deg=(0, 0, 0))
+    expected_error = irradiance_error(ProbeIrradiance(pixels), written)  # the error of the lights it wrote
+    assert document["irradiance_error"] == pytest.approx(expected_error, rel=1e-12)
+    assert f"irradiance error rms {expected_error['rms']:.2%}, max {expected_error['max']:.2%}" in result.stdout
+    total = (pixels.astype(np.float64) * oracles.pixel_solid_angles(32, 64)[:, :, None]).sum(axis=(0, 1))
+    np.testing.assert_allclose(document["total_rgb"], total, rtol=1e-12)
     png = (tmp_path / "r.png").read_bytes()
     assert png.startswith(b"\x89PNG") and int.from_bytes(png[16:20], "big") == 64
     assert sorted(os.listdir(tmp_path)) == ["lights.json", "probe.exr", "r.png"]
@@ -55,7 +64,7 @@ def test_rotation_and_strength_options(tmp_path, probe):
     plain, turned = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("plain", "turned"))
     assert turned["rotation_euler_deg"] == [10, 20, 30] and turned["strength_scale"] == 3
     for a, b in zip(plain["lights"], turned["lights"]):
-        assert np.allclose(euler_xyz_matrix((10, 20, 30)) @ b["direction"], a["direction"])
+        assert np.allclose(oracles.euler_xyz(10, 20, 30) @ b["direction"], a["direction"])
         assert np.allclose(b["rgb"], 3 * np.array(a["rgb"]))
 
 

@@ -5,6 +5,7 @@ from hypothesis import strategies as st
 
 from addon.core.color import luminance
 from addon.core.extract import METHODS, extract_lights
+from addon.core.lights import Light, LightSet
 from addon.core.irradiance import (
     ProbeIrradiance, cached_probe_irradiance, coarse_direction_sums, fibonacci_normals, irradiance_error)
 from addon.core.probe import prepare_radiance
@@ -49,11 +50,76 @@ def test_uniform_probe_has_irradiance_pi_and_many_lights_reproduce_it():
     radiance = np.ones((64, 128, 3), np.float32)
     probe = ProbeIrradiance(radiance)
     np.testing.assert_allclose(probe.irradiance, np.pi, rtol=1e-3)
+    # Four lights on a uniform sphere are four lunes' suns on the equator: a normal at a pole sees
+    # none of them, err = -1 there (the Fibonacci normal nearest a pole leans 2.6 degrees off it:
+    # measured 0.9455). 64 lights, measured: rms 0.0074, max 0.020 (median cut), 0.0103 and 0.034
+    # (variance); the bounds are 1.3 times the larger.
     for method in METHODS:
         error = irradiance_error(probe, extract_lights(radiance, 64, method=method))
-        assert error["rms"] < 0.02 and error["max"] < 0.05
+        assert error["rms"] < 0.0134 and error["max"] < 0.044
         coarse = irradiance_error(probe, extract_lights(radiance, 4, method=method))
-        assert coarse["rms"] > 5 * error["rms"]
+        assert coarse["max"] == pytest.approx(0.9455, abs=2e-3) and coarse["rms"] > 20 * error["rms"]
+
+
+def hand_made_lights(width, height, *suns):
+    """A LightSet of (direction, strength) suns, built without any extraction."""
+    lights = [Light(direction=tuple(map(float, direction)), rgb=(strength,) * 3, strength=float(strength),
+                    color=(1.0, 1.0, 1.0), solid_angle=0.0, angle=0.0, region=(0, 0, 1, 1), centroid_px=(0.5, 0.5))
+              for direction, strength in suns]
+    return LightSet(lights=lights, width=width, height=height, method="by hand", strength_scale=1.0,
+                    rotation_euler_deg=(0.0, 0.0, 0.0))
+
+
+def sky_probe(height=64):
+    """Radiance 1 over the upper hemisphere, black ground."""
+    radiance = np.zeros((height, 2 * height, 3), np.float32)
+    radiance[:height // 2] = 1.0
+    return radiance
+
+
+def test_two_level_sky_with_one_sun_at_the_zenith():
+    """A sky of radiance 1 over black ground gives a surface of normal n (n_z = c) the irradiance
+    pi (1 + c) / 2, whose mean over the sphere is pi / 2. One sun of strength pi at the zenith gives
+    pi max(0, c). err = (pi max(0, c) - pi (1 + c) / 2) / (pi / 2) = c - 1 for c >= 0, -1 - c below:
+    |err| = 1 - |c|. The N = 1000 Fibonacci normals have c = 1 - (2k + 1) / N, so |c| runs over
+    1/N, 3/N, ... (N-1)/N twice and rms = sqrt(mean of ((2m + 1) / N)^2) = sqrt((N^2 - 1) / 3 N^2)
+    = 0.5773500, max = 1 - 1/N = 0.999. Measured at 64 x 128 pixels: rms off by 2.3e-7, max by 5.4e-6
+    (the probe side's pixel sums); the tolerances are ten times that."""
+    count = 1000
+    error = irradiance_error(ProbeIrradiance(sky_probe()), hand_made_lights(128, 64, ((0, 0, 1), np.pi)))
+    assert error["rms"] == pytest.approx(np.sqrt((count ** 2 - 1) / (3 * count ** 2)), abs=3e-6)
+    assert error["max"] == pytest.approx(1 - 1 / count, abs=6e-5)
+
+
+def test_two_level_sky_with_its_sun_misplaced_at_the_horizon():
+    """The same sky, its sun of strength pi moved to the horizon (+X): err = 2 max(0, n_x) - 1 - n_z.
+    Over the sphere E[max(0, x)^2] = 1/6, E[(1 + z)^2] = 4/3, E[max(0, x)] = 1/4, E[max(0, x) z] = 0,
+    so rms^2 = 4/6 + 4/3 - 4/4 = 1. |err| peaks at 2 facing the zenith; the Fibonacci normal nearest
+    it with n_x <= 0 (k = 1, c = 1 - 3/N) gives 1 + c = 1.997. Measured: rms 1.000058 (the normals'
+    sampling), max 1.99733; tolerances 3e-4 and 1e-3."""
+    error = irradiance_error(ProbeIrradiance(sky_probe()), hand_made_lights(128, 64, ((1, 0, 0), np.pi)))
+    assert error["rms"] == pytest.approx(1.0, abs=3e-4)
+    assert error["max"] == pytest.approx(1.997, abs=1e-3)
+
+
+def test_one_bright_pixel_with_a_sun_half_too_strong():
+    """One pixel of energy e = Y dw in direction d lights a normal n with e max(0, n . d), whose mean
+    over the sphere is e / 4. A sun at d of strength 1.5 e: err = 0.5 e max(0, n . d) / (e / 4)
+    = 2 max(0, n . d); with E[max(0, c)^2] = 1/6, rms = 2 / sqrt(6) = 0.816497 and max = 2 (n = d).
+    Measured: rms off by 4.4e-6, max 1.99972 (no normal exactly at d); tolerances 5e-5 and 1e-3.
+    The pixel's direction and energy are worked out here from its row and column."""
+    height, width, row, column = 32, 64, 9, 40
+    radiance = np.zeros((height, width, 3), np.float32)
+    radiance[row, column] = (3.0, 2.0, 1.0)
+    theta, phi = np.pi * (row + 0.5) / height, np.pi - 2 * np.pi * (column + 0.5) / width
+    direction = (np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta))
+    energy = (0.2126 * 3 + 0.7152 * 2 + 0.0722 * 1) * (2 * np.pi / width) * (np.pi / height) * np.sin(theta)
+    probe = ProbeIrradiance(radiance)
+    error = irradiance_error(probe, hand_made_lights(width, height, (direction, 1.5 * energy)))
+    assert error["rms"] == pytest.approx(2 / np.sqrt(6), abs=5e-5)
+    assert error["max"] == pytest.approx(2.0, abs=1e-3)
+    exact = irradiance_error(probe, hand_made_lights(width, height, (direction, energy)))
+    assert exact["rms"] < 1e-9 and exact["max"] < 1e-9
 
 
 def test_coarse_probe_side_matches_the_full_resolution_sum(shared_probe):
@@ -125,4 +191,6 @@ def test_error_shrinks_as_lights_are_added_and_stays_in_bounds(shared_probe, nam
         rms = [error["rms"] for error in errors]
         assert rms == sorted(rms, reverse=True), (method, rms)
         assert rms[-1] < 0.1 * rms[0]
-        assert errors[1]["rms"] < 0.1 and errors[2]["rms"] < 0.03 and errors[2]["max"] < 0.1, (method, errors)
+        # Worst of the five probes and both methods, measured: rms 0.067 at N = 16, rms 0.0156 and
+        # max 0.065 at N = 64 (uffizi and ennis, median cut); the bounds are 1.3 times those.
+        assert errors[1]["rms"] < 0.087 and errors[2]["rms"] < 0.02 and errors[2]["max"] < 0.085, (method, errors)

@@ -90,7 +90,8 @@ def test_region_energy_of_any_rectangle_is_its_pixel_sum(case, data):
     region = (x0, y0, data.draw(st.integers(x0 + 1, energy_map.width)), data.draw(st.integers(y0 + 1, energy_map.height)))
     total = float(energy_map.energy.sum(dtype=np.float64))
     expected = oracles.rectangle_sum(oracles.pixel_energy(radiance), region)
-    assert energy_map.region_energy(*region) == pytest.approx(expected, rel=1e-6, abs=1e-12 * total)
+    float32_steps = 1e-44 * oracles.area(region)  # the energies are float32: subnormal pixels lose digits
+    assert energy_map.region_energy(*region) == pytest.approx(expected, rel=1e-6, abs=1e-12 * total + float32_steps)
 
 
 @pytest.mark.parametrize("count", [1, 2, 3, 7, 64, 100, 256])

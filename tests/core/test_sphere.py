@@ -4,6 +4,7 @@ from hypothesis import strategies as st
 
 from addon.core.sphere import (cone_angle, direction_to_pixel, euler_xyz_matrix, pixel_direction,
                                row_solid_angles)
+from tests.core import oracles
 
 angles = st.floats(-360, 360, allow_nan=False)
 
@@ -31,17 +32,9 @@ def test_direction_to_pixel_inverts_pixel_direction(x, y):
     assert np.isclose((u - x + 32) % 64 - 32, 0, atol=1e-6)
 
 
-def closed_form_xyz(rx, ry, rz):
-    """Rz Ry Rx multiplied out on paper (the Tait-Bryan X-Y-Z matrix), angles in degrees."""
-    cx, sx, cy, sy, cz, sz = (f(np.radians(a)) for a in (rx, ry, rz) for f in (np.cos, np.sin))
-    return np.array([[cy * cz, sx * sy * cz - cx * sz, cx * sy * cz + sx * sz],
-                     [cy * sz, sx * sy * sz + cx * cz, cx * sy * sz - sx * cz],
-                     [-sy, sx * cy, cx * cy]])
-
-
 @given(angles, angles, angles)
 def test_euler_matrix_is_blenders_xyz_rotation(rx, ry, rz):
-    np.testing.assert_allclose(euler_xyz_matrix((rx, ry, rz)), closed_form_xyz(rx, ry, rz), atol=1e-12)
+    np.testing.assert_allclose(euler_xyz_matrix((rx, ry, rz)), oracles.euler_xyz(rx, ry, rz), atol=1e-12)
 
 
 def test_euler_matrices_written_out_by_hand():

@@ -71,8 +71,9 @@ def test_region_variance_and_best_cut_match_brute_force(radiance, data):
     variance, energy = moments.variance_and_energy(region)
     assert variance == pytest.approx(expected_variance if expected_variance > floor else 0.0, rel=1e-7, abs=floor)
     expected_energy = oracles.rectangle_sum(oracles.pixel_energy(radiance), region)
+    float32_steps = 1e-44 * oracles.area(region)  # the energies are float32: subnormal pixels lose digits
     assert energy == pytest.approx(expected_energy if expected_energy > oracles.TIE * total else 0.0, rel=1e-6,
-                                   abs=oracles.TIE * total)
+                                   abs=oracles.TIE * total + float32_steps)
     if oracles.area(region) > 1:
         assert moments.best_split(region) == oracles.variance_split(energy_map.energy, region)
 
