@@ -1,30 +1,31 @@
 """The Create / Clear / Export operators on real probes: lamps, world restore, JSON, errors."""
 
+import json
 import os
 
 import bpy
 import numpy as np
 import pytest
-from mathutils import Vector
+from mathutils import Euler, Vector
 
-from addon.blender.lamps import COLLECTION_NAME, LAMP_KEY
+from addon.blender.lamps import COLLECTION_NAME, DOCUMENT_KEY, LAMP_KEY
 from addon.blender.operators import WORLD_OT_median_cut_lights, WORLD_OT_median_cut_lights_clear
 from addon.blender.preview import PREVIEW_IMAGE
 from addon.core.extract import extract_lights
+from addon.core.irradiance import ProbeIrradiance, irradiance_error
 from addon.core.light_list import read_light_list
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
-from addon.core.sphere import euler_xyz_matrix
 
 from tests.exr_files import write_exr
+from tests.light_documents import light_set_of
 
 from .worlds import add_mapping, environment_world, generated_image, world_tree_snapshot
 
 
-def core_lights(path, count, rotation_deg=(0.0, 0.0, 0.0), strength=1.0):
+def core_lights(path, count, strength=1.0):
     """The LightSet the core computes for a probe file, independently of Blender."""
-    return extract_lights(prepare_radiance(read_probe_pixels(path)), count,
-                          lookup_matrix=euler_xyz_matrix(rotation_deg), strength_scale=strength)
+    return extract_lights(prepare_radiance(read_probe_pixels(path)), count, strength_scale=strength)
 
 
 def lamps(scene):
@@ -55,26 +56,78 @@ def test_lamps_reproduce_the_core_lights(empty_file, bundled_probe):
         total += lamp.data.energy * np.array(lamp.data.color)
         minus_z = lamp.matrix_world.to_3x3() @ Vector((0.0, 0.0, -1.0))
         np.testing.assert_allclose(minus_z, -np.array(light.direction), atol=1e-6)
-    np.testing.assert_allclose(total, expected.total_rgb, rtol=1e-5)
+    pixels = prepare_radiance(read_probe_pixels(path)).astype(np.float64)
+    height, width = pixels.shape[:2]
+    solid_angle = (2 * np.pi / width) * (np.pi / height) * np.sin(np.pi * (np.arange(height) + 0.5) / height)
+    np.testing.assert_allclose(total, 1.5 * (pixels * solid_angle[:, None, None]).sum(axis=(0, 1)), rtol=1e-5)
+
+
+def lamp_direction(lamp):
+    """The direction toward the light: a sun shines along its -Z axis."""
+    return np.array(lamp.matrix_world.to_3x3() @ Vector((0.0, 0.0, 1.0)))
+
+
+def blender_rotation(degrees):
+    """Blender's own matrix of an XYZ Euler rotation."""
+    return np.array(Euler(np.radians(degrees), "XYZ").to_matrix())
+
+
+def pixel_centre_direction(row, column, height, width):
+    """Where pixel (row from the top, column) looks in the image: Cycles' u = (j + 1/2) / W,
+    v = 1 - (i + 1/2) / H, azimuth pi - 2 pi u, elevation pi (v - 1/2)."""
+    azimuth = np.pi - 2 * np.pi * (column + 0.5) / width
+    elevation = np.pi * (0.5 - (row + 0.5) / height)
+    return np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
 
 
 def test_mapping_rotation_turns_the_lamps(empty_file, bundled_probe):
-    path = bundled_probe("city.exr")
-    world, texture, _ = environment_world(empty_file, path)
+    world, texture, _ = environment_world(empty_file, bundled_probe("city.exr"))
+    bpy.ops.world.median_cut_lights(count=16)
+    plain = [lamp_direction(lamp) for lamp in lamps(empty_file)]
     rotation = (20.0, -35.0, 110.0)
     add_mapping(world, texture, rotation=np.radians(rotation))
     bpy.ops.world.median_cut_lights(count=16)
-    expected = core_lights(path, 16, rotation_deg=rotation)
-    for lamp, light in zip(lamps(empty_file), expected.lights):
-        np.testing.assert_allclose(lamp.matrix_world.to_3x3() @ Vector((0, 0, 1)), light.direction, atol=1e-5)
+    to_world = np.linalg.inv(blender_rotation(rotation))  # lookup = R world, so world = R^-1 lookup
+    for lamp, direction in zip(lamps(empty_file), plain):
+        np.testing.assert_allclose(lamp_direction(lamp), to_world @ direction, atol=1e-5)
+
+
+@pytest.mark.parametrize("rotation", [(0.0, 0.0, 0.0), (25.0, -40.0, 70.0), (-110.0, 65.0, 15.0)])
+def test_lamps_point_at_their_bright_pixels(empty_file, rotation):
+    """Two equal pixels, one in each half of a black 16 x 32 probe: two lamps, each aimed at its
+    pixel through the Mapping rotation, each as strong as its pixel's Y * dw times the Background
+    strength, all worked out here from the pixels' rows and columns."""
+    height, width, strength = 16, 32, 2.0
+    pixels = {(5, 6): (4.0, 3.0, 2.0), (5, 25): (4.0, 3.0, 2.0)}
+    rgb = np.zeros((height, width, 3), np.float32)
+    for (row, column), value in pixels.items():
+        rgb[row, column] = value
+    world, texture, _ = environment_world(empty_file, generated_image("two pixels", rgb), strength=strength)
+    add_mapping(world, texture, rotation=np.radians(rotation))
+    bpy.ops.world.median_cut_lights(count=2)
+    to_world = np.linalg.inv(blender_rotation(rotation))
+    made = lamps(empty_file)
+    for lamp, ((row, column), value) in zip(made, sorted(pixels.items(), key=lambda item: item[0][1])):
+        np.testing.assert_allclose(lamp_direction(lamp), to_world @ pixel_centre_direction(row, column, height, width),
+                                   atol=1e-6)
+        solid_angle = (2 * np.pi / width) * (np.pi / height) * np.cos(np.pi * (0.5 - (row + 0.5) / height))
+        luminance = 0.2126 * value[0] + 0.7152 * value[1] + 0.0722 * value[2]
+        assert lamp.data.energy == pytest.approx(strength * luminance * solid_angle, rel=1e-6)
 
 
 def test_region_shadows_use_the_region_angle(empty_file, bundled_probe):
-    path = bundled_probe("studio.exr")
-    environment_world(empty_file, path)
+    """A REGION sun's angle is angle_scale times the angular diameter 2 acos(1 - omega / 2 pi) of a
+    cone of its region's solid angle, omega = sum over the region's pixels of (2 pi / W)(pi / H) sin theta."""
+    environment_world(empty_file, bundled_probe("studio.exr"))
     bpy.ops.world.median_cut_lights(count=8, shadow_softness="REGION", angle_scale=0.5)
-    for lamp, light in zip(lamps(empty_file), core_lights(path, 8).lights):
-        assert lamp.data.angle == pytest.approx(min(0.5 * light.angle, np.pi), rel=1e-6)
+    document = json.loads(bpy.data.collections[COLLECTION_NAME][DOCUMENT_KEY])
+    width, height = document["source"]["width"], document["source"]["height"]
+    for lamp, light in zip(lamps(empty_file), document["lights"]):
+        x0, y0, x1, y1 = light["region"]
+        theta = np.pi * (np.arange(y0, y1) + 0.5) / height
+        omega = (x1 - x0) * (2 * np.pi / width) * (np.pi / height) * np.sin(theta).sum()
+        assert lamp.data.angle == pytest.approx(min(0.5 * 2 * np.arccos(1 - omega / (2 * np.pi)), np.pi), rel=1e-6)
+    assert len({round(lamp.data.angle, 6) for lamp in lamps(empty_file)}) > 1  # regions differ in size
 
 
 def test_rerun_replaces_the_constellation_and_keeps_user_lights(empty_file, bundled_probe):
@@ -161,7 +214,8 @@ def test_variance_method_and_irradiance_error_reach_the_export(empty_file, bundl
         np.testing.assert_allclose([light["region"] for light in document["lights"]],
                                    [light.region for light in expected.lights])
         errors[method] = document["irradiance_error"]
-        assert 0 < errors[method]["rms"] <= errors[method]["max"] < 0.2
+        probe = ProbeIrradiance(prepare_radiance(read_probe_pixels(path)))
+        assert errors[method] == pytest.approx(irradiance_error(probe, light_set_of(document)), rel=1e-9)
     assert errors["VARIANCE"]["rms"] < errors["MEDIAN_CUT"]["rms"]
 
 

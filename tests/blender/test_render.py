@@ -42,15 +42,38 @@ def test_constellation_matches_the_world(empty_file, bundled_probe, tmp_path):
     assert_agreement(world_and_lamp_means(empty_file, tmp_path, TOLERANCE))
 
 
-def test_constellation_matches_a_rotated_world(empty_file, shared_probe, tmp_path):
-    world, texture, _ = environment_world(empty_file, shared_probe("debevec_latlong/grace_probe_latlong.hdr"))
-    mapping = add_mapping(world, texture, rotation=np.radians((70.0, 0.0, 30.0)))
-    means = world_and_lamp_means(empty_file, tmp_path, TOLERANCE)
-    assert_agreement(means)
+def block_means(pixels, blocks=4):
+    """Mean brightness of each of blocks x blocks tiles of a render: where the light falls, not only how much."""
+    size = pixels.shape[0] // blocks
+    return pixels.mean(axis=2).reshape(blocks, size, blocks, size).mean(axis=(1, 3))
+
+
+def test_constellation_matches_a_world_turned_about_every_axis(empty_file, bundled_probe, tmp_path):
+    """forest.exr through a Mapping rotation of (25, -40, 70) degrees. Measured (32 spp, seeds 0 and 1):
+    noise 0.10 % of the mean and 1.1 % in the worst 12 x 12-pixel tile; 64 lamps off by 0.50 % and
+    2.7 %, 256 lamps by 0.03 % and 1.0 %. The bounds are 1.5 % / 4 % and 0.5 % / 2 %. The same world
+    turned by (25, +40, 70) - the lamps of a Y-rotation sign error - is 35 % and 49 % off."""
+    world, texture, _ = environment_world(empty_file, bundled_probe("forest.exr"))
+    mapping = add_mapping(world, texture, rotation=np.radians((25.0, -40.0, 70.0)))
+    build_diffuse_scene(empty_file)
+    configure_cycles(empty_file, SAMPLES)
+    renders = {"world": render_pixels(empty_file, str(tmp_path), "world")}
+    for count in (64, 256):
+        bpy.ops.world.median_cut_lights(count=count)
+        renders[count] = render_pixels(empty_file, str(tmp_path), f"lights_{count}")
     bpy.ops.world.median_cut_lights_clear()
-    mapping.inputs["Rotation"].default_value = (0.0, 0.0, 0.0)
-    unrotated = float(render_pixels(empty_file, str(tmp_path), "unrotated").mean())
-    assert abs(unrotated / means["world"] - 1.0) > 0.1  # the rotation matters: a lost Mapping would be caught
+    mapping.inputs["Rotation"].default_value = np.radians((25.0, 40.0, 70.0))
+    renders["y flipped"] = render_pixels(empty_file, str(tmp_path), "y_flipped")
+    world_tiles = block_means(renders["world"])
+
+    def errors(name):
+        tiles = np.abs(block_means(renders[name]) - world_tiles).max() / world_tiles.mean()
+        return abs(renders[name].mean() / renders["world"].mean() - 1.0), tiles
+
+    print({name: errors(name) for name in (64, 256, "y flipped")})
+    assert errors(64)[0] < 0.015 and errors(64)[1] < 0.04
+    assert errors(256)[0] < 0.005 and errors(256)[1] < 0.02
+    assert min(errors("y flipped")) > 0.2
 
 
 def test_world_in_reflections_is_not_counted_twice(empty_file, bundled_probe, tmp_path):

@@ -3,12 +3,12 @@
 import bpy
 import numpy as np
 import pytest
+from mathutils import Euler
 
 from addon.blender import world_probe
 from addon.blender.world_probe import find_world_probe, read_probe_pixels
 from addon.core.png import write_png
 from addon.core.probe import ProbeError
-from addon.core.sphere import euler_xyz_matrix
 from addon.core.srgb import srgb_to_linear
 
 from tests.exr_files import write_exr
@@ -59,7 +59,8 @@ def test_mapping_node_and_texture_mapping_compose_into_the_lookup(empty_file):
     node_rotation, own_rotation = (0.3, -0.2, 1.1), (0.0, 0.5, 0.2)
     add_mapping(world, texture, rotation=node_rotation, scale=(2.0, 2.0, 2.0))
     texture.texture_mapping.rotation = own_rotation
-    expected = euler_xyz_matrix(np.degrees(own_rotation)) @ (2.0 * euler_xyz_matrix(np.degrees(node_rotation)))
+    # Blender's own matrices: the texture's mapping applies after the Mapping node's
+    expected = np.array(Euler(own_rotation, "XYZ").to_matrix()) @ (2.0 * np.array(Euler(node_rotation, "XYZ").to_matrix()))
     np.testing.assert_allclose(find_world_probe(world).lookup_matrix, expected, atol=1e-6)
 
 

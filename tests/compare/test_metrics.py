@@ -66,10 +66,13 @@ def test_error_image_is_dark_where_right_and_bright_where_wrong():
 
 
 def test_one_exposure_puts_the_median_at_mid_grey():
+    """The median luminance is scaled to 0.3 linear, which sRGB encodes as 1.055 * 0.3^(1/2.4) - 0.055
+    = 0.58379, 148.87 of 255: a grey pixel at the median comes out 149, one 1 % brighter 150."""
     exposure = display_exposure(REFERENCE)
-    picture = tone_map(REFERENCE, exposure)
-    grey = np.median(picture.astype(float) @ [0.2126, 0.7152, 0.0722])
-    assert 100 < grey < 200  # 0.3 linear is 149 in sRGB
+    median = np.median(REFERENCE @ np.array([0.2126, 0.7152, 0.0722]))
+    assert exposure * median == pytest.approx(0.3, rel=1e-6)
+    assert tone_map(np.full((1, 1, 3), median), exposure).tolist() == [[[149, 149, 149]]]
+    assert tone_map(np.full((1, 1, 3), 1.01 * median), exposure).tolist() == [[[150, 150, 150]]]
     assert tone_map(np.full((1, 1, 3), 1e6), exposure).tolist() == [[[255, 255, 255]]]
 
 

@@ -12,7 +12,11 @@ import sys
 import numpy as np
 import pytest
 
+from addon.core.irradiance import ProbeIrradiance, irradiance_error
+from addon.core.probe import prepare_radiance
+from addon.core.probe_file import read_probe_pixels
 from tests.exr_files import write_exr
+from tests.light_documents import light_set_of
 
 from .conftest import COMPARE, REPO, SCENE, run_compare
 
@@ -77,8 +81,7 @@ def test_every_variant_is_rendered_timed_and_measured(first_run, small_probes):
         if entry["method"] == "reference":
             assert entry["rmse"] is None and entry["error_image"] is None
         else:
-            assert entry["rmse"] > 0 and 0 < entry["rel_mse_trimmed"] <= entry["rel_mse"]
-            assert len(entry["mean_bias"]) == 3
+            assert_metrics_of_the_files(out, entry, reference_of(renders, entry))
             assert os.path.isfile(os.path.join(out, entry["error_image"]))
     for entry in (e for e in renders if e["method"] == "lamps"):
         assert entry["setup_seconds"] > 0
@@ -86,7 +89,33 @@ def test_every_variant_is_rendered_timed_and_measured(first_run, small_probes):
             lights = json.load(stream)
         assert len(lights["lights"]) == entry["count"] and lights["method"] == entry["split"]
         assert entry["irradiance_error"] == lights["irradiance_error"]  # the operator's own estimate
-        assert 0 < entry["irradiance_error"]["rms"] <= entry["irradiance_error"]["max"]
+        probe = ProbeIrradiance(prepare_radiance(read_probe_pixels(entry["probe"])))
+        assert entry["irradiance_error"] == pytest.approx(irradiance_error(probe, light_set_of(lights)), rel=1e-9)
+
+
+def reference_of(renders, entry):
+    return next(e for e in renders if e["probe"] == entry["probe"] and e["method"] == "reference")
+
+
+def read_exr(out, entry):
+    import OpenEXR
+
+    with OpenEXR.File(os.path.join(out, entry["exr"])) as exr:
+        return np.asarray(exr.channels()["RGB"].pixels, np.float64)
+
+
+def assert_metrics_of_the_files(out, entry, reference_entry):
+    """results.json's numbers are those of the EXRs beside it, by the definitions in
+    addon/comparison/metrics.py's docstring, recomputed here."""
+    image, reference = read_exr(out, entry), read_exr(out, reference_entry)
+    squared = (image - reference) ** 2
+    per_pixel = (squared / (reference ** 2 + 0.01 * reference.mean() ** 2)).mean(axis=2).ravel()
+    worst_left_out = int(np.ceil(0.001 * per_pixel.size))
+    assert entry["rmse"] == pytest.approx(np.sqrt(squared.mean()), rel=1e-9)
+    assert entry["rel_mse"] == pytest.approx(per_pixel.mean(), rel=1e-9)
+    assert entry["rel_mse_trimmed"] == pytest.approx(np.sort(per_pixel)[:-worst_left_out].mean(), rel=1e-9)
+    bias = (image.mean(axis=(0, 1)) - reference.mean(axis=(0, 1))) / reference.mean(axis=(0, 1))
+    np.testing.assert_allclose(entry["mean_bias"], bias, rtol=1e-9, atol=1e-12)
 
 
 def test_the_exrs_are_linear_renders_of_the_scene(first_run):

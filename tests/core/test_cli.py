@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from addon.core.irradiance import ProbeIrradiance, irradiance_error
-from addon.core.lights import Light, LightSet
 from tests.conftest import REPO
 from tests.core import oracles
 from tests.exr_files import write_exr
+from tests.light_documents import light_set_of
 
 LIGHT_KEYS = {"direction", "rgb", "strength", "color", "solid_angle", "angle", "region", "centroid_px"}
 
@@ -43,10 +43,7 @@ def test_extract_writes_the_documented_json_and_overlay(tmp_path, probe):
     assert all(set(light) == LIGHT_KEYS for light in document["lights"])
     pixels = np.random.default_rng(3).random((32, 64, 3), dtype=np.float32)
     pixels[4, 40] = (300.0, 250.0, 200.0)  # the fixture's probe
-    written = LightSet(lights=[Light(**{key: tuple(value) if isinstance(value, list) else value
-                                        for key, value in light.items()}) for light in document["lights"]],
-                       width=64, height=32, method="median-cut", strength_scale=1.0, rotation_euler_deg=(0, 0, 0))
-    expected_error = irradiance_error(ProbeIrradiance(pixels), written)  # the error of the lights it wrote
+    expected_error = irradiance_error(ProbeIrradiance(pixels), light_set_of(document))  # of the lights it wrote
     assert document["irradiance_error"] == pytest.approx(expected_error, rel=1e-12)
     assert f"irradiance error rms {expected_error['rms']:.2%}, max {expected_error['max']:.2%}" in result.stdout
     total = (pixels.astype(np.float64) * oracles.pixel_solid_angles(32, 64)[:, :, None]).sum(axis=(0, 1))
