@@ -194,3 +194,30 @@ def test_error_shrinks_as_lights_are_added_and_stays_in_bounds(shared_probe, nam
         # Worst of the five probes and both methods, measured: rms 0.067 at N = 16, rms 0.0156 and
         # max 0.065 at N = 64 (uffizi and ennis, median cut); the bounds are 1.3 times those.
         assert errors[1]["rms"] < 0.087 and errors[2]["rms"] < 0.02 and errors[2]["max"] < 0.085, (method, errors)
+
+
+def test_the_cache_keeps_the_most_recent_probes(monkeypatch):
+    from addon.core import irradiance
+
+    monkeypatch.setattr(irradiance, "_cache", irradiance.OrderedDict())
+    probes = [np.full((2, 4, 3), value, np.float32) for value in range(1, irradiance.CACHE_SIZE + 2)]
+    first = [cached_probe_irradiance(probe) for probe in probes[:irradiance.CACHE_SIZE]]
+    assert isinstance(first[0], ProbeIrradiance)
+    np.testing.assert_allclose(first[0].irradiance, ProbeIrradiance(probes[0]).irradiance)
+    assert cached_probe_irradiance(probes[0]) is first[0]  # used again: now the most recent
+    cached_probe_irradiance(probes[-1])  # one more than the cache holds: the least recent (probes[1]) goes
+    assert cached_probe_irradiance(probes[0]) is first[0]
+    assert cached_probe_irradiance(probes[1]) is not first[1]
+    same_bytes = probes[2].reshape(4, 2, 3)
+    assert cached_probe_irradiance(same_bytes) is not cached_probe_irradiance(probes[2])  # the shape is in the key
+    assert cached_probe_irradiance(probes[3].view(np.int32)) is not cached_probe_irradiance(probes[3])  # and the dtype
+
+
+def test_coarse_cells_are_exact_whatever_the_chunking(monkeypatch):
+    """Bands of rows are summed in chunks of CHUNK_PIXELS; chunks of a few rows must add up the same."""
+    from addon.core import irradiance
+
+    radiance = np.random.default_rng(6).random((128, 16, 3)).astype(np.float32)
+    whole = coarse_direction_sums(radiance)
+    monkeypatch.setattr(irradiance, "CHUNK_PIXELS", 16)  # one row per chunk, two rows per band
+    np.testing.assert_allclose(coarse_direction_sums(radiance), whole, rtol=1e-12, atol=1e-18)

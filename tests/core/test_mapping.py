@@ -10,6 +10,7 @@ from addon.core.mapping import (
     world_radiance)
 from addon.core.probe import ProbeError
 from addon.core.sphere import euler_xyz_matrix, row_solid_angles
+from tests.core import oracles
 
 angles = st.floats(-2 * np.pi, 2 * np.pi, allow_nan=False)
 rotations = st.tuples(angles, angles, angles)
@@ -104,3 +105,60 @@ def test_rotation_euler_degrees_round_trips(rotation):
 def test_rotation_euler_degrees_at_gimbal_lock(pitch):
     matrix = euler_xyz_matrix((30.0, pitch, 40.0))
     np.testing.assert_allclose(euler_xyz_matrix(rotation_euler_degrees(matrix)), matrix, atol=1e-9)
+
+
+def test_refusals_carry_the_whole_message():
+    with pytest.raises(ProbeError) as error:
+        vector_transform_matrix("POINT", (0.0, 0.5, -2.0), ZERO, (1, 1, 1), name="Mapping.001")
+    assert str(error.value) == (
+        "Mapping.001: a non-zero Location (0, 0.5, -2) moves the lookup off the sphere's centre, which no set of "
+        "distant lights can reproduce; set it to 0 or use the Vector type")
+    with pytest.raises(ProbeError) as error:
+        vector_transform_matrix("VECTOR", ZERO, ZERO, (1.5, 0, 2))
+    assert str(error.value) == ("Mapping: a zero Scale (1.5, 0, 2) flattens the world onto a plane; every scale "
+                                "component must be non-zero")
+    with pytest.raises(ProbeError) as error:
+        vector_transform_matrix("SKEW", ZERO, ZERO, (1, 1, 1), name="Node")
+    assert str(error.value) == "Node: unknown vector type 'SKEW'"
+    with pytest.raises(ProbeError) as error:
+        axis_mapping_matrix("X", "W", "Z")
+    assert str(error.value) == "Texture mapping: unknown axis 'W'"
+    with pytest.raises(ProbeError) as error:
+        axis_mapping_matrix("X", "X", "Z", name="Tex")
+    assert str(error.value) == ("Tex: the axis mapping X/X/Z drops a dimension of the direction, so the world "
+                                "cannot be seen as a sphere")
+
+
+def test_axis_mapping_matrices_written_out():
+    np.testing.assert_array_equal(axis_mapping_matrix("Z", "X", "Y"), [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    np.testing.assert_array_equal(axis_mapping_matrix("Y", "X", "Z") @ [1, 2, 3], [2, 1, 3])
+    with pytest.raises(ProbeError, match="drops a dimension"):
+        axis_mapping_matrix("X", "Y", "NONE")  # NONE gives a zero row
+
+
+def test_similarity_is_judged_relative_to_the_scale():
+    """A uniform scale of 1e-6 is still a similarity; a 1e-6 relative shear of a unit matrix is not
+    (the tolerance is 1e-9 of the squared scale, absolute)."""
+    assert is_similarity(1e-6 * np.eye(3)) and is_similarity(3.0 * euler_xyz_matrix((10, 20, 30)))
+    sheared = np.eye(3)
+    sheared[0, 1] = 1e-6
+    assert not is_similarity(sheared) and not is_similarity(1e3 * sheared)
+    assert is_similarity(np.diag([1.0, 1.0, 1.0 + 1e-12]))
+
+
+def test_solid_angle_weights_are_float32_and_exact_for_a_stretch():
+    """lookup = diag(1, 1, 2): the world direction of image direction d is normalize(M^-1 d), and the
+    solid angle stretches by |det M^-1| / |M^-1 d|^3 = 0.5 / (sin^2 t + cos^2 t / 4)^(3/2) at polar angle t."""
+    weights = solid_angle_weights(np.diag([1.0, 1.0, 2.0]), 8, 4)
+    assert weights.dtype == np.float32
+    theta = np.pi * (np.arange(4) + 0.5) / 4
+    expected = 0.5 / (np.sin(theta) ** 2 + np.cos(theta) ** 2 / 4) ** 1.5
+    np.testing.assert_allclose(weights, np.repeat(expected[:, None], 8, axis=1), rtol=1e-6)
+
+
+def test_a_mirrored_matrix_records_the_rotation_of_its_negative():
+    matrix = oracles.euler_xyz(30.0, -20.0, 50.0)
+    np.testing.assert_allclose(rotation_euler_degrees(-2.0 * matrix), (30.0, -20.0, 50.0), atol=1e-9)
+    np.testing.assert_allclose(rotation_euler_degrees(oracles.euler_xyz(0.0, 90.0, 0.0)), (0.0, 90.0, 0.0), atol=1e-6)
+    np.testing.assert_allclose(rotation_euler_degrees(oracles.euler_xyz(0.0, -90.0, 0.0)), (0.0, -90.0, 0.0),
+                               atol=1e-6)

@@ -1,9 +1,12 @@
+import hashlib
+import sys
+
 import numpy as np
 import OpenEXR
 import pytest
 
 from addon.core.probe import ProbeError, prepare_radiance
-from addon.core.probe_file import read_probe_pixels
+from addon.core.probe_file import file_sha256, read_probe_pixels
 
 
 def write_exr(path, channels, tiled=False):
@@ -114,3 +117,48 @@ def test_broken_files_give_one_clear_error(tmp_path, content, message):
 def test_missing_file(tmp_path):
     with pytest.raises(ProbeError, match="no such file"):
         read_probe_pixels(tmp_path / "nope.exr")
+
+
+@pytest.mark.parametrize("pixels, message", [
+    (np.ones((4, 8, 2)), "sky: expected an H x W image with 1, 3 or 4 channels, got shape (4, 8, 2)"),
+    (np.ones((4, 8, 5)), "sky: expected an H x W image with 1, 3 or 4 channels, got shape (4, 8, 5)"),
+    (np.ones((0, 8, 3)), "sky: expected an H x W image with 1, 3 or 4 channels, got shape (0, 8, 3)"),
+    (np.ones((4, 8, 3, 1)), "sky: expected an H x W image with 1, 3 or 4 channels, got shape (4, 8, 3, 1)"),
+    (np.ones((4, 6, 3)), "sky: 6x4 is not a 2:1 lat-long (equirectangular) image; pass --force-aspect to use it anyway"),
+    (-np.ones((4, 8, 3)), "sky: every pixel is black (0 or negative): there is no light to turn into lights"),
+])
+def test_unusable_pixels_are_refused_with_the_whole_message(pixels, message):
+    with pytest.raises(ProbeError) as error:
+        prepare_radiance(pixels, name="sky")
+    assert str(error.value) == message
+
+
+def test_channels_are_taken_as_documented():
+    grey = np.arange(2.0, 4.0, 0.25).reshape(2, 4)
+    np.testing.assert_array_equal(prepare_radiance(grey), np.repeat(grey[:, :, None], 3, axis=2))  # 2-D: grey
+    rgba = np.random.default_rng(2).random((1, 2, 4)) - 0.25
+    radiance = prepare_radiance(rgba)
+    assert radiance.shape == (1, 2, 3) and radiance.dtype == np.float32  # one row is enough
+    np.testing.assert_array_equal(radiance, np.maximum(rgba[:, :, :3], 0.0).astype(np.float32))  # alpha dropped
+    assert prepare_radiance(np.ones((3, 5, 3)), force_aspect=True).shape == (3, 5, 3)
+
+
+def test_exr_without_colour_or_missing_openexr_is_explained(tmp_path, monkeypatch):
+    path = tmp_path / "depth.exr"
+    write_exr(path, {"Z": np.ones((4, 8), np.float32), "A": np.ones((4, 8), np.float32)})
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(path)
+    assert str(error.value) == f"{path}: EXR has no RGB or Y channels (found A, Z)"
+    rgba = tmp_path / "rgba.exr"
+    write_exr(rgba, {"RGBA": np.ones((4, 8, 4), np.float32)})
+    assert read_probe_pixels(rgba).shape == (4, 8, 3)
+    monkeypatch.setitem(sys.modules, "OpenEXR", None)  # as where the package is not installed
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(rgba)
+    assert str(error.value) == f"{rgba}: reading EXR needs the OpenEXR package (pip install OpenEXR)"
+
+
+def test_file_sha256_reads_the_whole_file_in_chunks(tmp_path):
+    data = np.random.default_rng(3).integers(0, 256, 3 * (1 << 20) + 17, dtype=np.uint8).tobytes()
+    (tmp_path / "big.bin").write_bytes(data)
+    assert file_sha256(tmp_path / "big.bin") == hashlib.sha256(data).hexdigest()

@@ -54,3 +54,10 @@ def test_cone_angle_of_hemisphere_and_sphere():
     assert np.isclose(cone_angle(2 * np.pi), np.pi)
     assert np.isclose(cone_angle(4 * np.pi), 2 * np.pi)
     assert np.isclose(cone_angle(1e-6), 2 * np.sqrt(1e-6 / np.pi), rtol=1e-3)
+
+
+def test_directions_a_rounding_step_past_a_pole_land_on_its_edge():
+    """Normalised vectors can come out a hair longer than 1; they still hit the top or bottom edge."""
+    for z, y in ((np.nextafter(1.0, 2.0), 0.0), (np.nextafter(-1.0, -2.0), 32.0)):
+        u, v = direction_to_pixel(np.array([0.0, 0.0, z]), 64, 32)
+        assert np.isfinite(u) and v == y

@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -29,7 +31,10 @@ def probes(draw, max_height=10):
 
 def assert_variance_cut_matches_the_oracles(radiance, count):
     energy_map = EnergyMap(radiance)
-    regions = variance_cut_regions(energy_map, count)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # black regions' 0 / 0 must be handled, not warned about
+        regions = variance_cut_regions(energy_map, count)
+    assert regions == sorted(regions, key=lambda r: (r[1], r[0]))  # top to bottom, then left to right
     oracles.assert_variance_cut(energy_map.energy, regions, count)
     light_set = extract_lights(radiance, count, method="variance")
     assert light_set.method == "variance" and sorted(light.region for light in light_set.lights) == sorted(regions)
@@ -139,6 +144,9 @@ def test_single_bright_pixel_gives_a_light_at_that_pixel(count):
 def test_black_probe_is_cut_at_geometric_middles():
     regions = variance_cut_regions(EnergyMap(np.zeros((8, 16, 3), np.float32)), 2)
     assert regions == [(0, 0, 8, 8), (8, 0, 16, 8)]
+    # equal regions are cut in the order they were made: the right half before the left half's quarters
+    regions = variance_cut_regions(EnergyMap(np.zeros((8, 16, 3), np.float32)), 4)
+    assert regions == [(0, 0, 4, 8), (4, 0, 8, 8), (8, 0, 12, 8), (12, 0, 16, 8)]
     tall_region = RegionVariance(EnergyMap(np.zeros((16, 32, 3), np.float32))).best_split((4, 0, 8, 16))
     assert tall_region == ((4, 0, 8, 8), (4, 8, 8, 16))  # its longest side on the sphere is cut
     assert len(variance_cut_regions(EnergyMap(np.zeros((8, 16, 3), np.float32)), 128)) == 128

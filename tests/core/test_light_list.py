@@ -1,0 +1,70 @@
+"""The light-list JSON (README "Light-list JSON"): its fields, atomic writing and the reader's checks."""
+
+import json
+import os
+
+import pytest
+
+from addon.core.light_list import light_list_document, read_light_list, write_bytes_atomically, write_json_atomically
+from addon.core.lights import Light, LightSet
+
+LIGHT = Light(direction=(0.0, 0.6, 0.8), rgb=(1.0, 2.0, 3.0), strength=1.8682, color=(0.5, 1.0, 1.5),
+              solid_angle=0.25, angle=0.56, region=(0, 1, 4, 3), centroid_px=(2.5, 1.75))
+LIGHT_SET = LightSet(lights=[LIGHT, LIGHT], width=8, height=4, method="variance", strength_scale=2.0,
+                     rotation_euler_deg=(10.0, 20.0, 30.0))
+
+
+def test_the_document_has_every_documented_key():
+    document = light_list_document(LIGHT_SET, "/probes/sky.exr", "ab" * 32, extra={"irradiance_error": {"rms": 0.1}})
+    light = {"direction": [0.0, 0.6, 0.8], "rgb": [1.0, 2.0, 3.0], "strength": 1.8682, "color": [0.5, 1.0, 1.5],
+             "solid_angle": 0.25, "angle": 0.56, "region": [0, 1, 4, 3], "centroid_px": [2.5, 1.75]}
+    assert document == {
+        "format": "median-cut-lights", "version": 1,
+        "source": {"path": "/probes/sky.exr", "width": 8, "height": 4, "sha256": "ab" * 32},
+        "method": "variance", "count": 2, "strength_scale": 2.0, "rotation_euler_deg": [10.0, 20.0, 30.0],
+        "total_rgb": [2.0, 4.0, 6.0], "lights": [light, light], "irradiance_error": {"rms": 0.1}}
+    assert json.loads(json.dumps(document)) == document
+    assert "irradiance_error" not in light_list_document(LIGHT_SET, "p", "s")
+
+
+def test_writing_is_atomic_and_reads_back(tmp_path, monkeypatch):
+    path = tmp_path / "lights.json"
+    document = light_list_document(LIGHT_SET, "/probes/sky.exr", "cd" * 32)
+    write_json_atomically(path, document)
+    assert path.read_text(encoding="utf-8") == json.dumps(document, indent=1) + "\n"
+    assert read_light_list(path) == document
+    assert os.listdir(tmp_path) == ["lights.json"]
+    with pytest.raises(TypeError):
+        write_json_atomically(path, {"not json": object()})  # fails before anything is written
+    with monkeypatch.context() as patch:
+        patch.setattr(os, "replace", full_disk)
+        with pytest.raises(OSError, match="disk full"):
+            write_bytes_atomically(path, b"{}")  # fails at the last step: the temporary file goes
+    assert os.listdir(tmp_path) == ["lights.json"] and read_light_list(path) == document
+    with pytest.raises(FileNotFoundError):
+        write_bytes_atomically(tmp_path / "missing" / "lights.json", b"{}")
+
+
+def full_disk(source, target):
+    raise OSError("disk full")
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"format": "something-else"}, "not a median-cut-lights file"),
+    ({"version": 2}, "version 2 is newer than this reader (1)"),
+    ({"count": 3}, "count does not match the number of lights"),
+])
+def test_the_reader_refuses_what_it_cannot_trust(tmp_path, change, message):
+    path = tmp_path / "lights.json"
+    path.write_text(json.dumps(light_list_document(LIGHT_SET, "p", "s") | change), encoding="utf-8")
+    with pytest.raises(ValueError) as error:
+        read_light_list(path)
+    assert str(error.value) == f"{path}: {message}"
+
+
+def test_the_reader_takes_a_document_without_a_version_and_ignores_unknown_keys(tmp_path):
+    path = tmp_path / "lights.json"
+    document = light_list_document(LIGHT_SET, "p", "s") | {"future_key": 1}
+    del document["version"]
+    path.write_text(json.dumps(document), encoding="utf-8")
+    assert read_light_list(path) == document

@@ -1,0 +1,149 @@
+"""The Radiance .hdr reader on files written here by the format's own rules (Greg Ward's
+'new' run-length scanlines), so that it is checked without Blender or ../shared."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from addon.core.probe import ProbeError
+from addon.core.probe_file import read_probe_pixels
+
+
+def run_length_channel(values):
+    """One channel of one scanline: runs of 3 or more equal bytes as (128 + n, byte), n <= 127;
+    everything else as literals (n, n bytes), n <= 128."""
+    out, position, literal = bytearray(), 0, bytearray()
+
+    def flush():
+        while literal:
+            out.extend([min(len(literal), 128)] + list(literal[:128]))
+            del literal[:128]
+
+    while position < len(values):
+        run = 1
+        while position + run < len(values) and values[position + run] == values[position] and run < 127:
+            run += 1
+        if run >= 3:
+            flush()
+            out.extend([128 + run, values[position]])
+            position += run
+        else:
+            literal.append(values[position])
+            position += 1
+    flush()
+    return bytes(out)
+
+
+def write_radiance(path, rgbe, orientation=b"-Y", columns=b"+X", run_length=True, header=b"FORMAT=32-bit_rle_rgbe\n"):
+    """An .hdr file of the H x W x 4 bytes ``rgbe``, stored as its resolution line says: -Y rows top
+    first, +Y bottom first; +X columns left first, -X right first."""
+    height, width = rgbe.shape[:2]
+    stored = rgbe[::-1] if orientation == b"+Y" else rgbe
+    stored = stored[:, ::-1] if columns == b"-X" else stored
+    body = bytearray()
+    for row in stored.astype(np.uint8):
+        if run_length:
+            body.extend([2, 2, width >> 8, width & 255])
+            for channel in range(4):
+                body.extend(run_length_channel(bytes(row[:, channel])))
+        else:
+            body.extend(row.tobytes())
+    path.write_bytes(b"#?RADIANCE\n" + header + b"\n" + orientation + b" %d " % height + columns + b" %d\n" % width
+                     + bytes(body))
+    return path
+
+
+def expected_radiance(rgbe):
+    """Mantissa * 2^(exponent - 136), exponent 0 black (Blender's and Radiance's rule)."""
+    exponent = rgbe[..., 3].astype(np.float64)
+    scale = np.where(exponent > 0, 2.0 ** (exponent - 136), 0.0)
+    return (rgbe[..., :3] * scale[..., None]).astype(np.float32)
+
+
+@st.composite
+def rgbe_images(draw):
+    height, width = draw(st.integers(1, 5)), draw(st.integers(8, 300))
+    byte = st.integers(0, 255)
+    if draw(st.booleans()):  # long runs of one value, as in skies
+        pixels = np.repeat(draw(arrays(np.uint8, (height, 3, 4), elements=byte)), -(-width // 3), axis=1)[:, :width]
+    else:
+        pixels = draw(arrays(np.uint8, (height, width, 4), elements=byte))
+    return np.ascontiguousarray(pixels)
+
+
+@given(rgbe_images(), st.sampled_from([b"-Y", b"+Y"]), st.sampled_from([b"+X", b"-X"]))
+def test_run_length_files_decode_to_their_pixels(tmp_path_factory, rgbe, orientation, columns):
+    path = write_radiance(tmp_path_factory.mktemp("hdr") / "probe.hdr", rgbe, orientation, columns)
+    decoded = read_probe_pixels(path)
+    assert decoded.dtype == np.float32
+    np.testing.assert_array_equal(decoded, expected_radiance(rgbe))
+
+
+def test_flat_files_and_the_rgbe_signature(tmp_path):
+    rgbe = np.random.default_rng(4).integers(0, 256, (3, 5, 4), dtype=np.uint8)
+    path = write_radiance(tmp_path / "flat.hdr", rgbe, run_length=False)
+    np.testing.assert_array_equal(read_probe_pixels(path), expected_radiance(rgbe))
+    path.write_bytes(b"#?RGBE" + path.read_bytes()[len(b"#?RADIANCE"):])  # the older signature
+    np.testing.assert_array_equal(read_probe_pixels(path), expected_radiance(rgbe))
+    wide = np.random.default_rng(5).integers(0, 256, (2, 40, 4), dtype=np.uint8)  # flat although wide enough for RLE
+    wide[:, 0, :2] = (7, 9)
+    path = write_radiance(tmp_path / "wide_flat.hdr", wide, run_length=False)
+    np.testing.assert_array_equal(read_probe_pixels(path), expected_radiance(wide))
+
+
+def test_header_lines_other_than_the_format_are_ignored(tmp_path):
+    rgbe = np.full((2, 10, 4), 128, np.uint8)
+    path = write_radiance(tmp_path / "a.hdr", rgbe, header=b"# made by a test\nEXPOSURE=1.0\nFORMAT=32-bit_rle_rgbe\n")
+    np.testing.assert_array_equal(read_probe_pixels(path), expected_radiance(rgbe))
+
+
+def corrupt(data, scanline_start, width):
+    """Variants of a valid file, each broken in one way, with the message the reader must give.
+    The pixel bytes are never 0, so no count is 0 and [2, 2, 0, W] marks only scanline starts."""
+    second = data.index(bytes([2, 2, 0, width]), scanline_start + 4)
+    return {
+        "wrong width": (data[:scanline_start + 2] + bytes([width >> 8, (width & 255) ^ 1]) + data[scanline_start + 4:],
+                        "corrupt run-length scanline 0"),
+        "zero count": (data[:scanline_start + 4] + b"\x00" + data[scanline_start + 5:], "corrupt run-length scanline 0"),
+        "cut short": (data[:-3], "truncated or corrupt Radiance data"),
+        "second scanline": (data[:second + 3] + bytes([width + 1]) + data[second + 4:], "corrupt run-length scanline 1"),
+    }
+
+
+@pytest.mark.parametrize("case", ["wrong width", "zero count", "cut short", "second scanline"])
+def test_broken_run_length_data_is_explained(tmp_path, case):
+    rgbe = np.random.default_rng(6).integers(1, 256, (2, 12, 4), dtype=np.uint8)
+    path = write_radiance(tmp_path / "good.hdr", rgbe)
+    data = path.read_bytes()
+    scanline_start = data.index(b"+X 12\n") + len(b"+X 12\n")
+    broken, message = corrupt(data, scanline_start, 12)[case]
+    path.write_bytes(broken)
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(path)
+    assert str(error.value) == f"{path}: {message}"
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"#?RADIANCE\nFORMAT=32-bit_rle_xyze\n\n-Y 2 +X 4\n", "unsupported Radiance format FORMAT=32-bit_rle_xyze"),
+    (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n-Y 2 +X 4\n", "truncated Radiance header"),
+    (b"#?RADIANCE\n\n+X 4 -Y 2\n" + bytes(32), "unsupported Radiance resolution line (only \u00b1Y H \u00b1X W)"),
+    (b"#?RADIANCE\n\n-Y 2 +X 4\n\x01", "truncated or old-style run-length Radiance data"),
+])
+def test_broken_headers_are_explained(tmp_path, content, message):
+    path = tmp_path / "broken.hdr"
+    path.write_bytes(content)
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(path)
+    assert str(error.value) == f"{path}: {message}"
+
+
+def test_a_file_that_only_starts_like_radiance_is_refused(tmp_path):
+    from addon.core.rgbe import read_rgbe
+
+    path = tmp_path / "fake.hdr"
+    path.write_bytes(b"#?SOMETHING\n\n-Y 1 +X 1\n\x80\x80\x80\x80")
+    with pytest.raises(ProbeError) as error:
+        read_rgbe(path)
+    assert str(error.value) == f"{path}: not a Radiance .hdr file (missing #?RADIANCE signature)"
