@@ -40,7 +40,8 @@ def main():
     os.chdir(REPO)
     mutmut = Path(sys.executable).with_name("mutmut")
     if not mutmut.exists():
-        sys.exit(f"error: mutmut is not installed in {sys.prefix} ({sys.executable} -m pip install 'mutmut==3.8.1')")
+        sys.exit(f"error: mutmut is not installed in {sys.prefix}: {sys.executable} -m pip install 'mutmut==3.8.1'"
+                 " (pyproject.toml's 'mutation' extra)")
     if not arguments.report:
         if not arguments.resume:
             shutil.rmtree(REPO / "mutants", ignore_errors=True)
@@ -100,9 +101,10 @@ def mutated_line(diff):
 
 
 def mutant_diff(mutant_name):
-    result = subprocess.run([str(Path(sys.executable).with_name("mutmut")), "show", mutant_name],
-                            capture_output=True, text=True, check=False)
-    return "\n".join(line for line in result.stdout.splitlines() if not line.startswith("#"))
+    """The unified diff of a mutant against the original function (what `mutmut show` prints)."""
+    from mutmut.mutation.diff_apply import get_diff_for_mutant
+
+    return get_diff_for_mutant(mutant_name)
 
 
 def status(code):

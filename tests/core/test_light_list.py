@@ -36,6 +36,15 @@ def test_writing_is_atomic_and_reads_back(tmp_path, monkeypatch):
     assert os.listdir(tmp_path) == ["lights.json"]
     with pytest.raises(TypeError):
         write_json_atomically(path, {"not json": object()})  # fails before anything is written
+    renames = []
+    with monkeypatch.context() as patch:
+        patch.setattr(os, "replace", lambda source, target: renames.append((source, target)))
+        write_bytes_atomically(path, b"{}")
+    (source, target), = renames  # a hidden temporary beside the target, so the rename is atomic
+    assert os.path.dirname(source) == str(tmp_path) and os.path.basename(source).startswith(".tmp-")
+    with open(source, "rb") as written:
+        assert target == str(path) and written.read() == b"{}"
+    os.unlink(source)
     with monkeypatch.context() as patch:
         patch.setattr(os, "replace", full_disk)
         with pytest.raises(OSError, match="disk full"):

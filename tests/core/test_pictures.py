@@ -94,24 +94,35 @@ def expected_overlay(background, rectangles, centroids):
     return image
 
 
+def light_set_of(width, height, *lights):
+    return LightSet(lights=list(lights), width=width, height=height, method="median-cut", strength_scale=1.0,
+                    rotation_euler_deg=(0.0, 0.0, 0.0))
+
+
 def test_overlay_outlines_each_region_and_marks_its_centroid():
     radiance = np.random.default_rng(8).random((8, 16, 3)).astype(np.float32)
-    lights = [light((0, 0, 8, 8), (3.5, 2.5)), light((8, 0, 16, 5), (12.25, 1.5)), light((8, 5, 16, 8), (15.5, 7.5))]
-    light_set = LightSet(lights=lights, width=16, height=8, method="median-cut", strength_scale=1.0,
-                         rotation_euler_deg=(0.0, 0.0, 0.0))
-    expected = expected_overlay(tone_map(radiance), [(0, 0, 7, 7), (8, 0, 15, 4), (8, 5, 15, 7)],
-                                [(3, 2), (12, 1), (15, 7)])
+    light_set = light_set_of(16, 8, light((0, 0, 8, 8), (1.5, 2.5)), light((8, 0, 16, 1), (12.25, 0.5)),
+                             light((8, 1, 13, 5), (10.5, 3.5)), light((13, 1, 16, 5), (15.5, 4.5)),
+                             light((8, 5, 16, 8), (15.5, 7.5)))
+    expected = expected_overlay(tone_map(radiance), [(0, 0, 7, 7), (8, 0, 15, 0), (8, 1, 12, 4), (13, 1, 15, 4),
+                                                     (8, 5, 15, 7)], [(1, 2), (12, 0), (10, 3), (15, 4), (15, 7)])
     np.testing.assert_array_equal(overlay_rgba(radiance, light_set), expected)
-    np.testing.assert_array_equal(overlay_png_pixels(radiance, light_set),
-                                  np.round(expected[..., :3] * 255.0).astype(np.uint8))
+    png_pixels = overlay_png_pixels(radiance, light_set)
+    assert png_pixels.dtype == np.uint8
+    np.testing.assert_array_equal(png_pixels, np.round(expected[..., :3] * 255.0).astype(np.uint8))
 
 
-def test_wide_probes_are_box_downsampled_by_a_whole_factor():
-    """4100 pixels wide is ceil(4100 / 2048) = 3 times the limit: 3 x 3 boxes, 1366 columns (the two
-    left over are dropped), 3 rows from 9; bounds and centroids are divided by 3 and rounded."""
-    radiance = np.random.default_rng(9).random((9, 4100, 3)).astype(np.float32)
-    light_set = LightSet(lights=[light((0, 0, 4100, 9), (1000.5, 4.5))], width=4100, height=9, method="median-cut",
-                         strength_scale=1.0, rotation_euler_deg=(0.0, 0.0, 0.0))
-    boxes = radiance[:, :4098].reshape(3, 3, 1366, 3, 3).mean(axis=(1, 3))
-    expected = expected_overlay(tone_map(boxes), [(0, 0, 1365, 2)], [(333, 1)])
+@pytest.mark.parametrize("height, width, factor", [(10, 4100, 3), (4, 4096, 2)])
+def test_wide_probes_are_box_downsampled_by_a_whole_factor(height, width, factor):
+    """ceil(W / 2048) is the factor: 4100 pixels wide is 3 (3 x 3 boxes, 1366 columns; the two columns
+    and the row left over are dropped), 4096 is 2. Bounds and centroids are divided by the factor and
+    rounded, and clipped to the picture: a region in the last pixel lands on the last row and column."""
+    radiance = np.random.default_rng(9).random((height, width, 3)).astype(np.float32)
+    rows, columns = height // factor, width // factor
+    light_set = light_set_of(width, height, light((0, 0, width - 1, height - 1), (1000.5, 1.5)),
+                             light((width - 1, height - 1, width, height), (width - 0.5, height - 0.5)))
+    boxes = radiance[:rows * factor, :columns * factor].reshape(rows, factor, columns, factor, 3).mean(axis=(1, 3))
+    last = (columns - 1, rows - 1)
+    outline = (0, 0, min(round((width - 1) / factor), columns) - 1, min(round((height - 1) / factor), rows) - 1)
+    expected = expected_overlay(tone_map(boxes), [outline, last * 2], [(round(1000 / factor), round(1 / factor)), last])
     np.testing.assert_allclose(overlay_rgba(radiance, light_set), expected, rtol=1e-6, atol=1e-6)

@@ -133,6 +133,12 @@ def test_unusable_pixels_are_refused_with_the_whole_message(pixels, message):
     assert str(error.value) == message
 
 
+def test_the_probe_is_named_in_messages():
+    with pytest.raises(ProbeError) as error:
+        prepare_radiance(np.zeros((2, 4, 3)))
+    assert str(error.value).startswith("probe: every pixel is black")
+
+
 def test_channels_are_taken_as_documented():
     grey = np.arange(2.0, 4.0, 0.25).reshape(2, 4)
     np.testing.assert_array_equal(prepare_radiance(grey), np.repeat(grey[:, :, None], 3, axis=2))  # 2-D: grey
