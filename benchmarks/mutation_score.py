@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/mutation_score.py            # a fresh run: about 30-60 min on 2 busy cores
     .venv/bin/python benchmarks/mutation_score.py --resume   # go on from an interrupted run
+    .venv/bin/python benchmarks/mutation_score.py --retest   # after changing tests: rerun the survivors
     .venv/bin/python benchmarks/mutation_score.py --report   # only print the last run's score
 
 mutmut (configured in pyproject.toml, [tool.mutmut]) makes every small mutation of every function
@@ -34,6 +35,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--resume", action="store_true", help="keep mutants/ and test only what is left")
+    mode.add_argument("--retest", action="store_true", help="keep mutants/ and rerun only the surviving mutants")
     mode.add_argument("--report", action="store_true", help="run nothing; score the results in mutants/")
     parser.add_argument("--max-children", type=int, default=os.cpu_count() or 2, help="mutants tested at once")
     arguments = parser.parse_args()
@@ -43,18 +45,25 @@ def main():
         sys.exit(f"error: mutmut is not installed in {sys.prefix}: {sys.executable} -m pip install 'mutmut==3.8.1'"
                  " (pyproject.toml's 'mutation' extra)")
     if not arguments.report:
-        if not arguments.resume:
+        if not (arguments.resume or arguments.retest):
             shutil.rmtree(REPO / "mutants", ignore_errors=True)
+        names = [name for name, code in load_results().items() if code not in KILLED] if arguments.retest else []
         environment = dict(os.environ, MEDIAN_CUT_LIGHTS_NO_SHARED="1", HYPOTHESIS_PROFILE="mutation")
-        subprocess.run([str(mutmut), "run", "--max-children", str(arguments.max_children)], env=environment,
+        subprocess.run([str(mutmut), "run", "--max-children", str(arguments.max_children), *names], env=environment,
                        stdout=subprocess.DEVNULL, check=False)
     sys.exit(report())
 
 
-def report():
+def load_results():
+    """{mutant name: mutmut's exit code} of the last run (None where not yet tested)."""
     results = {}
     for meta in sorted((REPO / "mutants" / "addon" / "core").glob("*.py.meta")):
         results.update(json.loads(meta.read_text())["exit_code_by_key"])
+    return results
+
+
+def report():
+    results = load_results()
     if not results:
         print("no results in mutants/: run without --report first")
         return 1

@@ -109,10 +109,11 @@ def corrupt(data, scanline_start, width):
         "zero count": (data[:scanline_start + 4] + b"\x00" + data[scanline_start + 5:], "corrupt run-length scanline 0"),
         "cut short": (data[:-3], "truncated or corrupt Radiance data"),
         "second scanline": (data[:second + 3] + bytes([width + 1]) + data[second + 4:], "corrupt run-length scanline 1"),
+        "second flag": (data[:second + 1] + b"\x03" + data[second + 2:], "corrupt run-length scanline 1"),
     }
 
 
-@pytest.mark.parametrize("case", ["wrong width", "zero count", "cut short", "second scanline"])
+@pytest.mark.parametrize("case", ["wrong width", "zero count", "cut short", "second scanline", "second flag"])
 def test_broken_run_length_data_is_explained(tmp_path, case):
     rgbe = np.random.default_rng(6).integers(1, 256, (2, 12, 4), dtype=np.uint8)
     path = write_radiance(tmp_path / "good.hdr", rgbe)
@@ -147,3 +148,43 @@ def test_a_file_that_only_starts_like_radiance_is_refused(tmp_path):
     with pytest.raises(ProbeError) as error:
         read_rgbe(path)
     assert str(error.value) == f"{path}: not a Radiance .hdr file (missing #?RADIANCE signature)"
+
+
+def test_literals_of_128_and_runs_of_one_and_two(tmp_path):
+    """Counts 1..128 are literals (128 is the longest), 129 and up runs of count - 128 (a run of one or
+    two is legal, if wasteful). Channel by channel for one scanline 130 pixels wide."""
+    rng = np.random.default_rng(12)
+    values = [rng.integers(1, 256, 130, dtype=np.uint8) for _ in range(4)]
+    values[1][:2] = 77
+    encoded = [bytes([128]) + bytes(values[0][:128]) + bytes([2]) + bytes(values[0][128:]),
+               bytes([130, 77]) + bytes([128]) + bytes(values[1][2:]),
+               bytes([129, values[2][0]]) + bytes([128]) + bytes(values[2][1:129]) + bytes([129, values[2][129]]),
+               bytes([100]) + bytes(values[3][:100]) + bytes([30]) + bytes(values[3][100:])]
+    path = tmp_path / "counts.hdr"
+    path.write_bytes(b"#?RADIANCE\n\n-Y 1 +X 130\n" + bytes([2, 2, 0, 130]) + b"".join(encoded))
+    rgbe = np.stack(values, axis=1)[None]
+    np.testing.assert_array_equal(read_probe_pixels(path), expected_radiance(rgbe))
+
+
+def test_32768_pixels_wide_is_too_wide_for_run_length(tmp_path):
+    """Run-length scanlines hold 8 to 32767 pixels; wider files are flat even if they start with 2, 2."""
+    rgbe = np.full((1, 32768, 4), 130, np.uint8)
+    rgbe[0, 0] = (2, 2, 128, 130)
+    path = write_radiance(tmp_path / "wide.hdr", rgbe, run_length=False)
+    np.testing.assert_array_equal(read_probe_pixels(path), expected_radiance(rgbe))
+
+
+def test_pixel_bytes_that_look_like_header_ends_are_pixels(tmp_path):
+    """Only the first blank line ends the header; newlines in the pixels are data."""
+    rgbe = np.full((2, 4, 4), 10, np.uint8)  # 10 is b"\n"
+    path = write_radiance(tmp_path / "newlines.hdr", rgbe, run_length=False,
+                          header=b"SOFTWARE=tool FORMAT=other\nFORMAT=32-bit_rle_rgbe\n")
+    np.testing.assert_array_equal(read_probe_pixels(path), expected_radiance(rgbe))
+
+
+def test_a_format_line_that_is_not_text_is_named_readably(tmp_path):
+    path = tmp_path / "odd.hdr"
+    path.write_bytes(b"#?RADIANCE\nFORMAT=\xff\n\n-Y 1 +X 1\n\x80\x80\x80\x80")
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(path)
+    assert str(error.value) == f"{path}: unsupported Radiance format FORMAT=\ufffd"

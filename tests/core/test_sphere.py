@@ -28,7 +28,7 @@ def test_image_centre_looks_along_plus_x_and_top_row_up():
 @given(st.floats(0.01, 63.99), st.floats(0.01, 31.99))
 def test_direction_to_pixel_inverts_pixel_direction(x, y):
     u, v = direction_to_pixel(pixel_direction(x, y, 64, 32), 64, 32)
-    assert np.isclose(v, y, atol=1e-9)
+    assert np.isclose(v, y, atol=1e-9) and 0.0 <= u <= 64.0  # inside the image
     assert np.isclose((u - x + 32) % 64 - 32, 0, atol=1e-6)
 
 
