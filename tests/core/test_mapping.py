@@ -144,6 +144,8 @@ def test_similarity_is_judged_relative_to_the_scale():
     sheared[0, 1] = 1e-6
     assert not is_similarity(sheared) and not is_similarity(1e3 * sheared)
     assert is_similarity(np.diag([1.0, 1.0, 1.0 + 1e-12]))
+    assert not is_similarity(np.diag([1.0, 1.0, 1.0 + 2e-9]))  # squared: 4e-9 over, past 1e-9 (no relative slack)
+    assert is_similarity(1e3 * np.diag([1.0, 1.0, 1.0 + 1e-10]))  # 2e-4 over of 1e6: within 1e-9 of it
 
 
 def test_solid_angle_weights_are_float32_and_exact_for_a_stretch():

@@ -166,3 +166,13 @@ def test_real_probe_invariants(shared_probe):
         assert (coverage([light.region for light in light_set.lights], *radiance.shape[:2]) == 1).all()
         expected = exact_total(radiance)
         assert np.abs(np.array(light_set.total_rgb) - expected).max() < 1e-9 * expected.max()
+
+
+@pytest.mark.parametrize("count", [5, 11, 17])
+def test_light_below_the_noise_floor_counts_as_none(count):
+    """A background at 1e-14 of a bright pixel is below the 1e-12 floor on energy and variance: the
+    probe is cut exactly as if the background were black."""
+    faint = np.full((8, 16, 3), 1e-14, np.float32)
+    faint[2, 3] = 1.0
+    black = np.where(faint == 1.0, faint, 0.0).astype(np.float32)
+    assert variance_cut_regions(EnergyMap(faint), count) == variance_cut_regions(EnergyMap(black), count)
