@@ -6,6 +6,7 @@ from hypothesis.extra.numpy import arrays
 
 from addon.core.energy import EnergyMap
 from addon.core.extract import extract_lights
+from addon.core.lights import region_lights
 from addon.core.median_cut import median_cut_regions, split_at_median
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
@@ -25,7 +26,7 @@ def probes(draw):
     return radiance, count
 
 
-FIXED_SHAPES = [(1, 2), (1, 7), (5, 1), (2, 4), (3, 6), (4, 8), (5, 9), (6, 12), (7, 14), (8, 16)]
+FIXED_SHAPES = [(1, 2), (1, 7), (5, 1), (8, 3), (2, 4), (3, 6), (4, 8), (5, 9), (6, 12), (7, 14), (8, 16)]
 
 
 def fixed_probe(height, width, pattern):
@@ -48,6 +49,7 @@ def fixed_probe(height, width, pattern):
 
 def assert_extraction_matches_the_oracles(radiance, count):
     energy_map = EnergyMap(radiance)
+    assert energy_map.energy.dtype == np.float32  # 4 bytes a pixel: the median cut's memory budget
     # float32 energies: 1e-6 relative, and a few float32 subnormal steps for the darkest pixels
     np.testing.assert_allclose(energy_map.energy, oracles.pixel_energy(radiance), rtol=1e-6, atol=1e-44)
     regions = median_cut_regions(energy_map, count)
@@ -173,6 +175,30 @@ def test_rotation_and_strength_apply_to_directions_and_energies():
     to_world = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
     oracles.assert_lights_match(radiance, turned, to_world=to_world, strength_scale=2.5)
     assert turned.rotation_euler_deg == (90.0, 90.0, 90.0) and turned.strength_scale == 2.5
+
+
+def test_a_stretched_lookup_gives_unit_directions_through_its_inverse():
+    """A lookup matrix that is no rotation (a Mapping scale of (1, 1, 2), say): a light's world
+    direction is M^-1 (image direction), normalised again."""
+    radiance = fixed_probe(6, 12, "random")
+    lookup = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 2.0]]) @ oracles.euler_xyz(10, 20, 30)
+    light_set = extract_lights(radiance, 8, lookup_matrix=lookup)
+    assert (light_set.width, light_set.height, light_set.method) == (12, 6, "median-cut")
+    oracles.assert_lights_match(radiance, light_set, to_world=np.linalg.inv(lookup))
+
+
+def test_region_lights_default_to_the_image_frame_and_strength_one():
+    radiance = fixed_probe(4, 8, "random")
+    regions = median_cut_regions(EnergyMap(radiance), 5)
+    light_set = extract_lights(radiance, 5)
+    assert region_lights(radiance, regions) == light_set.lights
+    oracles.assert_lights_match(radiance, light_set)
+
+
+def test_unknown_method_is_refused_by_name():
+    with pytest.raises(ValueError) as error:
+        extract_lights(np.ones((2, 4, 3), np.float32), 2, method="k-means")
+    assert str(error.value) == "unknown method 'k-means'; choose from median-cut, variance"
 
 
 def test_count_outside_the_pixel_range_is_refused():
