@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/mutation_score.py            # a fresh run: about 30-60 min on 2 busy cores
     .venv/bin/python benchmarks/mutation_score.py --resume   # go on from an interrupted run
-    .venv/bin/python benchmarks/mutation_score.py --retest   # after changing tests: rerun the survivors
+    .venv/bin/python benchmarks/mutation_score.py --retest   # after changing tests: rerun the other survivors
     .venv/bin/python benchmarks/mutation_score.py --report   # only print the last run's score
 
 mutmut (configured in pyproject.toml, [tool.mutmut]) makes every small mutation of every function
@@ -35,7 +35,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--resume", action="store_true", help="keep mutants/ and test only what is left")
-    mode.add_argument("--retest", action="store_true", help="keep mutants/ and rerun only the surviving mutants")
+    mode.add_argument("--retest", action="store_true",
+                      help="keep mutants/ and rerun only the survivors not listed as equivalent")
     mode.add_argument("--report", action="store_true", help="run nothing; score the results in mutants/")
     parser.add_argument("--max-children", type=int, default=os.cpu_count() or 2, help="mutants tested at once")
     arguments = parser.parse_args()
@@ -47,7 +48,7 @@ def main():
     if not arguments.report:
         if not (arguments.resume or arguments.retest):
             shutil.rmtree(REPO / "mutants", ignore_errors=True)
-        names = [name for name, code in load_results().items() if code not in KILLED] if arguments.retest else []
+        names = unexplained_survivors() if arguments.retest else []
         environment = dict(os.environ, MEDIAN_CUT_LIGHTS_NO_SHARED="1", HYPOTHESIS_PROFILE="mutation")
         subprocess.run([str(mutmut), "run", "--max-children", str(arguments.max_children), *names], env=environment,
                        stdout=subprocess.DEVNULL, check=False)
@@ -60,6 +61,12 @@ def load_results():
     for meta in sorted((REPO / "mutants" / "addon" / "core").glob("*.py.meta")):
         results.update(json.loads(meta.read_text())["exit_code_by_key"])
     return results
+
+
+def unexplained_survivors():
+    equivalents = load_equivalents()
+    return [name for name, code in load_results().items()
+            if code not in KILLED and (function_of(name), mutated_line(mutant_diff(name))) not in equivalents]
 
 
 def report():

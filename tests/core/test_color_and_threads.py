@@ -1,0 +1,31 @@
+"""Luminance (the product's one definition) and the splitting of work into bands of rows."""
+
+import numpy as np
+
+from addon.core.color import luminance
+from addon.core.parallel import bands, in_threads
+
+
+def test_luminance_is_rec709_and_keeps_the_images_precision():
+    """Y = 0.2126 R + 0.7152 G + 0.0722 B, in float32 for a float32 image (a 16K probe's luminance in
+    float64 would be another 512 MB) and in float64 for a float64 one."""
+    rgb = np.array([[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], [[0.0, 0.0, 1.0], [2.0, 4.0, 8.0]]])
+    expected = [[0.2126, 0.7152], [0.0722, 2 * 0.2126 + 4 * 0.7152 + 8 * 0.0722]]
+    single = luminance(rgb.astype(np.float32))
+    assert single.dtype == np.float32 and single.shape == (2, 2)
+    np.testing.assert_allclose(single, expected, rtol=1e-6)
+    double = luminance(rgb)
+    assert double.dtype == np.float64
+    np.testing.assert_allclose(double, expected, rtol=1e-15)
+    assert luminance(np.array([3.0, 3.0, 3.0])) == 3.0
+
+
+def test_bands_are_contiguous_nearly_equal_and_never_empty():
+    assert bands(10, 4) == [slice(0, 2), slice(2, 5), slice(5, 7), slice(7, 10)]
+    assert bands(2, 4) == [slice(0, 1), slice(1, 2)]
+    assert bands(0, 3) == []
+
+
+def test_in_threads_keeps_the_order():
+    assert in_threads(lambda x: x * x, range(7)) == [0, 1, 4, 9, 16, 25, 36]
+    assert in_threads(str, [5]) == ["5"]
