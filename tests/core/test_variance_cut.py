@@ -158,8 +158,10 @@ def test_one_pixel_wide_regions_are_cut_the_other_way():
     assert sorted(regions) == [(0, y, 1, y + 1) for y in range(6)]
 
 
-def test_real_probe_invariants(shared_probe):
+def test_a_real_probe_follows_the_oracle_and_conserves_energy(shared_probe):
     radiance = prepare_radiance(read_probe_pixels(shared_probe("probulator/grace.hdr")))
+    energy_map = EnergyMap(radiance)
+    oracles.assert_variance_cut(energy_map.energy, variance_cut_regions(energy_map, 24), 24)
     for count in (1, 64, 300):
         light_set = extract_lights(radiance, count, method="variance")
         assert len(light_set.lights) == count
