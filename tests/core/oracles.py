@@ -104,20 +104,12 @@ def halves_at(region, across_columns, offset):
     return (x0, y0, x1, y0 + offset), (x0, y0 + offset, x1, y1)
 
 
-def median_split(energy, region):
-    """The two halves of the median cut of ``region`` (x0, y0, x1, y1) of the pixel energies:
-    the most even boundary, ties (within TIE of the region's energy) to the one nearest the middle."""
-    across_columns, imbalance = boundary_imbalances(energy, region)
-    total = rectangle_sum(energy, region)
-    least = min(imbalance.values())
-    tied = [k for k, v in imbalance.items() if v <= least + TIE * total]
-    return halves_at(region, across_columns, nearest_middle(tied, len(imbalance) + 1))
-
-
 def assert_median_split(energy, region, halves):
-    """``halves`` must be median_split's, up to the summed-area table's rounding (NOISE of the
-    probe's energy): a region whose light is at that level (a dim corner beside a sun) can only
-    be held to 'a most even cut, none clearly tied nearer the middle'."""
+    """``halves`` must be the median cut of ``region``: the most even boundary across the longest
+    side, ties (within TIE of the region's energy) to the one nearest the middle - up to the
+    summed-area table's rounding (NOISE of the probe's energy), so that a region whose light is at
+    that level (a dim corner beside a sun) is held to 'a most even cut, none clearly tied nearer
+    the middle'."""
     across_columns, imbalance = boundary_imbalances(energy, region)
     offsets = [k for k in imbalance if halves_at(region, across_columns, k) == tuple(halves)]
     assert offsets, f"{region} was not cut across its longest side into {halves}"
