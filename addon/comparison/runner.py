@@ -13,14 +13,13 @@ import platform
 import re
 import sys
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Optional
 
 import bpy
 import numpy as np
 
-from ..core.light_list import read_light_list, write_json_atomically
-from ..core.lights import Light, LightSet
+from ..core.light_list import light_set_from_document, read_light_list, write_json_atomically
 from ..core.overlay import overlay_png_pixels
 from ..core.png import write_png
 from ..core.probe import ProbeError, prepare_radiance
@@ -32,7 +31,6 @@ from .options import DEFAULT_SCENE, DIFFUSE_ALBEDO, lamp_shadows, shadow_label
 
 RESULTS = "results.json"
 REFERENCE_SEED = 1
-LIGHT_FIELDS = {field.name for field in fields(Light)}
 RENDER_SETTINGS = ("scene", "resolution", "rotation", "materials")
 SETTING_DEFAULTS = {"materials": "scene"}  # for a results.json from before the setting existed
 IDENTITY = ("probe", "engine", "method", "split", "horizon_split", "shadow_softness", "angle_scale", "reflections",
@@ -442,14 +440,3 @@ def finish_probe(probe, entries, out, stream, label, name):
         write_png(os.path.join(out, path), overlay_png_pixels(radiance, light_set))
         overlays[str(entry["count"])] = path
     return summary
-
-
-def light_set_from_document(document):
-    """The LightSet a light-list document was written from: the lamps exactly as the operator placed them."""
-    lights = [Light(**{"spread_angle": 0.0,  # not in light lists from before sun angles had rules
-                       **{name: tuple(value) if isinstance(value, list) else value for name, value in light.items()
-                          if name in LIGHT_FIELDS}}) for light in document["lights"]]
-    return LightSet(lights=lights, width=document["source"]["width"], height=document["source"]["height"],
-                    method=document["method"], strength_scale=document["strength_scale"],
-                    rotation_euler_deg=tuple(document["rotation_euler_deg"]),
-                    horizon_split=document.get("horizon_split", False))

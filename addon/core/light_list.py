@@ -6,10 +6,11 @@ ignore keys they do not know, so later versions only add.
 
 import json
 import os
+from dataclasses import fields
 
 from .output_file import write_bytes_atomically
 
-from .lights import sun_angle
+from .lights import Light, LightSet, sun_angle
 
 FORMAT = "median-cut-lights"
 VERSION = 1
@@ -60,3 +61,17 @@ def read_light_list(path):
     if document.get("count") != len(document.get("lights", ())):
         raise ValueError(f"{path}: count does not match the number of lights")
     return document
+
+
+def light_set_from_document(document):
+    """The LightSet a light-list document was written from (its lights as written): to score or
+    draw what was exported. Keys a Light has no field for (sun_angle) are left out; light lists
+    from before spread angles existed get spread 0."""
+    names = {field.name for field in fields(Light)}
+    lights = [Light(**{"spread_angle": 0.0,
+                       **{name: tuple(value) if isinstance(value, list) else value for name, value in light.items()
+                          if name in names}}) for light in document["lights"]]
+    return LightSet(lights=lights, width=document["source"]["width"], height=document["source"]["height"],
+                    method=document["method"], strength_scale=document["strength_scale"],
+                    rotation_euler_deg=tuple(document["rotation_euler_deg"]),
+                    horizon_split=document.get("horizon_split", False))

@@ -51,7 +51,10 @@ def angle_degrees(angle):
 def quaternion_z_to(direction):
     """Unit quaternion (w, x, y, z) of the shortest rotation taking +Z to the unit ``direction``."""
     x, y, z = np.asarray(direction, np.float64) / np.linalg.norm(direction)
-    quaternion = np.array([1.0 + z, -y, x, 0.0])  # w = 1 + Z.d, axis Z x d: half the angle, once normalised
+    # w = 1 + Z.d, axis Z x d: half the angle, once normalised; near -Z, 1 + z is taken as
+    # (x^2 + y^2) / (1 - z), which keeps the digits 1 + z would cancel away
+    w = 1.0 + z if z >= 0.0 else (x * x + y * y) / (1.0 - z)
+    quaternion = np.array([w, -y, x, 0.0])
     largest = np.max(np.abs(quaternion))
     if largest == 0.0:
         return 0.0, 1.0, 0.0, 0.0  # d = -Z exactly: half a turn about X

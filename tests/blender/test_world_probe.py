@@ -3,17 +3,16 @@
 import bpy
 import numpy as np
 import pytest
+from mathutils import Euler
 
 from addon.blender import world_probe
 from addon.blender.world_probe import find_world_probe, read_probe_pixels
 from addon.core.png import write_png
 from addon.core.probe import ProbeError
-from addon.core.sphere import euler_xyz_matrix
 from addon.core.srgb import srgb_to_linear
 
-from tests.exr_files import write_exr
-
 from addon.blender.world_visibility import hide_world_lighting
+from tests.exr_files import write_exr
 
 from .worlds import add_environment_background, add_mapping, environment_world, generated_image, join_shaders, new_world
 
@@ -65,7 +64,9 @@ def test_mapping_node_and_texture_mapping_compose_into_the_lookup(empty_file):
     node_rotation, own_rotation = (0.3, -0.2, 1.1), (0.0, 0.5, 0.2)
     add_mapping(world, texture, rotation=node_rotation, scale=(2.0, 2.0, 2.0))
     texture.texture_mapping.rotation = own_rotation
-    expected = euler_xyz_matrix(np.degrees(own_rotation)) @ (2.0 * euler_xyz_matrix(np.degrees(node_rotation)))
+    # Blender's own matrices: the texture's mapping applies after the Mapping node's
+    node, own = (np.array(Euler(rotation, "XYZ").to_matrix()) for rotation in (node_rotation, own_rotation))
+    expected = own @ (2.0 * node)
     np.testing.assert_allclose(find_world_probe(world).hdris[0].lookup_matrix, expected, atol=1e-6)
 
 
@@ -292,7 +293,8 @@ def test_mixed_and_added_hdris_keep_their_own_weights_and_mappings(empty_file):
     assert [(h.image.name, h.strength, h.texture.interpolation) for h in probe.hdris] == [
         ("first", pytest.approx(1.4), "Linear"), ("second", pytest.approx(0.3), "Linear"),
         ("third", pytest.approx(4.0), "Closest")]
-    np.testing.assert_allclose(probe.hdris[1].lookup_matrix, euler_xyz_matrix((0.0, 0.0, np.degrees(0.5))), atol=1e-6)
+    np.testing.assert_allclose(probe.hdris[1].lookup_matrix, np.array(Euler((0.0, 0.0, 0.5), "XYZ").to_matrix()),
+                               atol=1e-6)
     np.testing.assert_array_equal(probe.hdris[0].lookup_matrix, np.eye(3))
     np.testing.assert_allclose(probe.constant_rgb, (0.1, 0.2, 0.3), rtol=1e-6)
 

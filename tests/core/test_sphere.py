@@ -4,6 +4,7 @@ from hypothesis import strategies as st
 
 from addon.core.sphere import (cone_angle, direction_to_pixel, euler_matrix, euler_xyz_matrix, pixel_direction,
                                row_solid_angles)
+from tests.core import oracles
 
 angles = st.floats(-360, 360, allow_nan=False)
 
@@ -27,17 +28,22 @@ def test_image_centre_looks_along_plus_x_and_top_row_up():
 @given(st.floats(0.01, 63.99), st.floats(0.01, 31.99))
 def test_direction_to_pixel_inverts_pixel_direction(x, y):
     u, v = direction_to_pixel(pixel_direction(x, y, 64, 32), 64, 32)
-    assert np.isclose(v, y, atol=1e-9)
+    assert np.isclose(v, y, atol=1e-9) and 0.0 <= u <= 64.0  # inside the image
     assert np.isclose((u - x + 32) % 64 - 32, 0, atol=1e-6)
 
 
 @given(angles, angles, angles)
-def test_euler_matrix_is_a_rotation_applied_x_then_y_then_z(rx, ry, rz):
-    matrix = euler_xyz_matrix((rx, ry, rz))
-    assert np.allclose(matrix @ matrix.T, np.eye(3), atol=1e-12)
-    assert np.isclose(np.linalg.det(matrix), 1.0)
-    only = [euler_xyz_matrix(v) for v in ((rx, 0, 0), (0, ry, 0), (0, 0, rz))]
-    assert np.allclose(matrix, only[2] @ only[1] @ only[0])
+def test_euler_matrix_is_blenders_xyz_rotation(rx, ry, rz):
+    np.testing.assert_allclose(euler_xyz_matrix((rx, ry, rz)), oracles.euler_xyz(rx, ry, rz), atol=1e-12)
+
+
+def test_euler_matrices_written_out_by_hand():
+    """Rx(90): (x, y, z) -> (x, -z, y); Ry(90): -> (z, y, -x); Rz(90): -> (-y, x, z); Ry(-90): -> (-z, y, x).
+    X first, then Y, then Z: (90, 90, 90) takes (x, y, z) to (z, y, -x), (90, -90, 90) to (z, -y, x),
+    and (30, 0, 0) takes +Y to (0, cos 30, sin 30)."""
+    np.testing.assert_allclose(euler_xyz_matrix((90, 90, 90)), [[0, 0, 1], [0, 1, 0], [-1, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(euler_xyz_matrix((90, -90, 90)), [[0, 0, 1], [0, -1, 0], [1, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(euler_xyz_matrix((30, 0, 0)) @ (0, 1, 0), (0, np.sqrt(3) / 2, 0.5), atol=1e-12)
 
 
 ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
@@ -64,3 +70,10 @@ def test_cone_angle_of_hemisphere_and_sphere():
     assert np.isclose(cone_angle(2 * np.pi), np.pi)
     assert np.isclose(cone_angle(4 * np.pi), 2 * np.pi)
     assert np.isclose(cone_angle(1e-6), 2 * np.sqrt(1e-6 / np.pi), rtol=1e-3)
+
+
+def test_directions_a_rounding_step_past_a_pole_land_on_its_edge():
+    """Normalised vectors can come out a hair longer than 1; they still hit the top or bottom edge."""
+    for z, y in ((np.nextafter(1.0, 2.0), 0.0), (np.nextafter(-1.0, -2.0), 32.0)):
+        u, v = direction_to_pixel(np.array([0.0, 0.0, z]), 64, 32)
+        assert np.isfinite(u) and v == y
