@@ -26,6 +26,7 @@ def draw_panel(layout, context):
     row = column.row()
     row.active = settings.hide_world_lighting
     row.prop(settings, "keep_glossy")
+    column.prop(settings, "light_sampling")
     column.prop(settings, "preview")
     pass_settings(layout.operator("world.median_cut_lights", icon="LIGHT_SUN"), settings)
     document = constellation_document(context.scene)

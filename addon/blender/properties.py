@@ -37,6 +37,15 @@ def light_options():
         "angle_scale": FloatProperty(
             name="Angle Scale", default=1.0, min=0.0, soft_max=2.0,
             description="Multiplies each sun's angle (Region Size and Energy Spread shadows)"),
+        "light_sampling": EnumProperty(
+            name="Cycles Light Sampling", default="UNIFORM",
+            items=[("UNIFORM", "Uniform",
+                    "Switch Cycles' light tree off (restored by Clear): every sun is picked as often, which "
+                    "suits suns of equal energy; measured faster and less noisy for constellations (README)"),
+                   ("LIGHT_TREE", "Light Tree",
+                    "Keep Cycles' light tree on: it picks lights by power and orientation but scans every sun "
+                    "for each sample")],
+            description="How Cycles picks among the suns for each light sample"),
         "hide_world_lighting": BoolProperty(
             name="Hide World Lighting", default=True,
             description="Keep the world visible to the camera but stop it lighting the scene, so that the "

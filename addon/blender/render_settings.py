@@ -8,6 +8,10 @@ lacks are skipped, so one list serves 4.2 and 5.x.
 EEVEE: every sun's shadow needs pages of the scene's shadow pool, and tens of suns overflow
 the default one ("Shadow buffer full": most suns then lose their shadows). The pool size, the
 shadow resolution scale and which suns cast shadows follow core.eevee_shadows' budget.
+
+Cycles: its light tree puts every sun and the world in one group that it scans for every
+light sample; without the tree every light is picked with the same probability, which suits
+suns of equal energy (README, "Cycles' light tree and many suns").
 """
 
 import json
@@ -22,7 +26,7 @@ def apply_render_settings(scene, values):
     restore_render_settings(scene)
     record = {}
     for path, value in values.items():
-        owner, name = _owner(scene, path)
+        owner, name = owner_of(scene, path)
         if owner is None:
             continue
         record[path] = _plain(getattr(owner, name))
@@ -36,22 +40,23 @@ def restore_render_settings(scene):
     if scene is None or RECORD_KEY not in scene:
         return False
     for path, value in json.loads(scene[RECORD_KEY]).items():
-        owner, name = _owner(scene, path)
+        owner, name = owner_of(scene, path)
         if owner is not None:
             setattr(owner, name, value)
     del scene[RECORD_KEY]
     return True
 
 
-def give_eevee_shadows(scene, lamps, energies):
-    """Size EEVEE's shadow pool and resolution scale for ``lamps`` (suns carrying ``energies``)
-    from the user's own settings, and switch off the shadows of the suns beyond the budget;
-    returns the core ShadowBudget."""
+def set_constellation_render_settings(scene, lamps, energies, cycles_light_tree):
+    """Size EEVEE's shadow pool and resolution scale for ``lamps`` (suns carrying ``energies``) from
+    the user's own settings, switch off the shadows of the suns beyond that budget, and set Cycles'
+    light tree on or off; returns the core ShadowBudget."""
     restore_render_settings(scene)
     eevee = scene.eevee
     budget = shadow_budget(energies, int(eevee.shadow_pool_size), eevee.shadow_resolution_scale)
     apply_render_settings(scene, {"eevee.shadow_pool_size": str(budget.pool_mb),
-                                  "eevee.shadow_resolution_scale": budget.resolution_scale})
+                                  "eevee.shadow_resolution_scale": budget.resolution_scale,
+                                  "cycles.use_light_tree": cycles_light_tree})
     for lamp, shadowed in zip(lamps, budget.shadowed):
         lamp.data.use_shadow = shadowed
     return budget
@@ -62,10 +67,11 @@ def recorded_render_settings(scene):
     return json.loads(scene[RECORD_KEY]) if RECORD_KEY in scene else {}
 
 
-def _owner(scene, path):
-    """The object holding the last name of ``path`` and that name, or (None, name) where this Blender lacks it."""
+def owner_of(root, path):
+    """The object holding the last name of the dotted ``path`` from ``root`` (a scene, a world) and
+    that name, or (None, name) where this Blender lacks it."""
     *parents, name = path.split(".")
-    owner = scene
+    owner = root
     for parent in parents:
         owner = getattr(owner, parent, None)
         if owner is None:

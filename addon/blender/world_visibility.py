@@ -1,10 +1,20 @@
 """Keeping the world visible to the camera while the lamps take over its lighting.
 
-A Mix Shader goes between the world's shader and each active World Output: its factor is
-Light Path "Is Camera Ray" (or the maximum with "Is Glossy Ray" when reflections keep the
-world), its first shader is left empty (no light) and its second is the user's shader.
-Cycles and EEVEE both honour it (EEVEE in Blender 4.2 captures the world once, as a glossy
-ray sees it, for its diffuse and its glossy light alike, so there keeping glossy keeps both).
+A Mix Shader goes between the world's shader and each active World Output: its first shader
+is left empty (no light), its second is the user's shader, and its factor says which rays see
+the world:
+
+- hidden: Light Path "Is Camera Ray". Cycles evaluates a world for its light sampling (and
+  the importance map behind it) with no ray flag set, so there it is black too: the world
+  lights nothing, by either strategy.
+- kept in reflections (keep_glossy): 1 - "Is Diffuse Ray", with the world's Cycles ray
+  visibility for diffuse and volume-scatter rays switched off. Cycles then still samples the
+  world as a light for glossy surfaces (a factor of 1 with no flag set) while the visibility
+  keeps it from every diffuse closure and volume, so reflections of a bright sun get multiple
+  importance sampling instead of fireflies; EEVEE from Blender 5 captures the world twice, as
+  a diffuse and as a glossy ray sees it, and lights each from its own capture. EEVEE in 4.2
+  captures it once, as a glossy ray, for diffuse and glossy light alike: there the world keeps
+  its diffuse light too.
 
 EEVEE also extracts a sun from the world's brightest texels (world.sun_threshold): from the
 glossy capture, that would add a second, extracted sun on top of the lamps, so it is switched
@@ -16,9 +26,12 @@ restoring puts back exactly the user's world.
 
 import json
 
+from .render_settings import owner_of
+
 RECORD_KEY = "median_cut_lights_world"  # on the world: JSON of what hide_world_lighting changed
 NODE_PREFIX = "Median Cut Lights"
 HIDDEN_WORLD_SETTINGS = {"sun_threshold": 0.0}  # EEVEE: no sun extracted from the world
+REFLECTING_WORLD_SETTINGS = {"cycles_visibility.diffuse": False, "cycles_visibility.scatter": False}
 
 
 def hide_world_lighting(world, keep_glossy=False):
@@ -27,10 +40,12 @@ def hide_world_lighting(world, keep_glossy=False):
     tree = world.node_tree
     outputs = {node.name: node for node in (tree.get_output_node("CYCLES"), tree.get_output_node("EEVEE")) if node}
     record = {"nodes": [], "links": [], "settings": {}}
-    for name, value in HIDDEN_WORLD_SETTINGS.items():
-        if hasattr(world, name):
-            record["settings"][name] = getattr(world, name)
-            setattr(world, name, value)
+    settings = {**HIDDEN_WORLD_SETTINGS, **(REFLECTING_WORLD_SETTINGS if keep_glossy else {})}
+    for path, value in settings.items():
+        owner, name = owner_of(world, path)
+        if owner is not None:
+            record["settings"][path] = getattr(owner, name)
+            setattr(owner, name, value)
     for index, output in enumerate(outputs.values()):
         surface = output.inputs["Surface"]
         original = surface.links[0].from_socket if surface.is_linked else None
@@ -43,12 +58,12 @@ def hide_world_lighting(world, keep_glossy=False):
                    output.location.x, output.location.y - 250)
         factor = light_path.outputs["Is Camera Ray"]
         if keep_glossy:
-            maximum = _add(tree, "ShaderNodeMath", f"{NODE_PREFIX} Camera or Glossy {index}", record,
-                           output.location.x - 200, output.location.y - 250)
-            maximum.operation = "MAXIMUM"
-            tree.links.new(factor, maximum.inputs[0])
-            tree.links.new(light_path.outputs["Is Glossy Ray"], maximum.inputs[1])
-            factor = maximum.outputs[0]
+            not_diffuse = _add(tree, "ShaderNodeMath", f"{NODE_PREFIX} Not Diffuse {index}", record,
+                               output.location.x - 200, output.location.y - 250)
+            not_diffuse.operation = "SUBTRACT"
+            not_diffuse.inputs[0].default_value = 1.0
+            tree.links.new(light_path.outputs["Is Diffuse Ray"], not_diffuse.inputs[1])
+            factor = not_diffuse.outputs[0]
         tree.links.new(factor, mix.inputs["Fac"])
         if original is not None:
             tree.links.new(original, mix.inputs[2])
@@ -61,8 +76,10 @@ def restore_world_lighting(world):
     if world is None or RECORD_KEY not in world:
         return False
     record = json.loads(world[RECORD_KEY])
-    for name, value in record.get("settings", {}).items():
-        setattr(world, name, value)
+    for path, value in record.get("settings", {}).items():
+        owner, name = owner_of(world, path)
+        if owner is not None:
+            setattr(owner, name, value)
     tree = world.node_tree
     for name in record["nodes"]:
         node = tree.nodes.get(name)

@@ -12,11 +12,13 @@ from .worlds import environment_world, world_tree_snapshot
 def eevee_settings(scene):
     eevee, world = scene.eevee, scene.world
     return {"pool": eevee.shadow_pool_size, "scale": round(eevee.shadow_resolution_scale, 6),
-            "sun_threshold": round(world.sun_threshold, 6), "sun_shadow": world.use_sun_shadow}
+            "sun_threshold": round(world.sun_threshold, 6), "sun_shadow": world.use_sun_shadow,
+            "light_tree": scene.cycles.use_light_tree}
 
 
-def test_create_and_clear_change_and_restore_every_eevee_setting_they_touch(empty_file, bundled_probe):
+def test_create_and_clear_change_and_restore_every_render_setting_they_touch(empty_file, bundled_probe):
     world, _, _ = environment_world(empty_file, bundled_probe("forest.exr"))
+    assert empty_file.cycles.use_light_tree  # Blender's default
     empty_file.eevee.shadow_pool_size = "256"
     empty_file.eevee.shadow_resolution_scale = 0.9
     world.sun_threshold, world.use_sun_shadow = 3.5, False
@@ -24,11 +26,13 @@ def test_create_and_clear_change_and_restore_every_eevee_setting_they_touch(empt
     assert bpy.ops.world.median_cut_lights(count=64) == {"FINISHED"}
     # 64 suns: the user's 256 MB hold 1024 pages, but at 0.5 (the sharpest the pool is kept for) a sun
     # needs 30 (1920 pages); 512 MB hold 2048: the pool goes up to 512 and the user's 0.9 down to 0.5
-    assert eevee_settings(empty_file) == {"pool": "512", "scale": 0.5, "sun_threshold": 0.0, "sun_shadow": False}
+    assert eevee_settings(empty_file) == {"pool": "512", "scale": 0.5, "sun_threshold": 0.0, "sun_shadow": False,
+                                          "light_tree": False}
     assert all(obj.data.use_shadow for obj in bpy.data.objects if obj.type == "LIGHT")
     # a re-run starts from the user's settings: 4 suns need 180 pages each at 0.9, and 720 fit the user's 1024
-    assert bpy.ops.world.median_cut_lights(count=4, keep_glossy=True) == {"FINISHED"}
-    assert eevee_settings(empty_file) == {"pool": "256", "scale": 0.9, "sun_threshold": 0.0, "sun_shadow": False}
+    assert bpy.ops.world.median_cut_lights(count=4, keep_glossy=True, light_sampling="LIGHT_TREE") == {"FINISHED"}
+    assert eevee_settings(empty_file) == {"pool": "256", "scale": 0.9, "sun_threshold": 0.0, "sun_shadow": False,
+                                          "light_tree": True}
     assert bpy.ops.world.median_cut_lights_clear() == {"FINISHED"}
     assert (eevee_settings(empty_file), world_tree_snapshot(world)) == before
 

@@ -161,12 +161,15 @@ def test_world_lighting_is_hidden_then_restored_exactly(empty_file, bundled_prob
     assert mix.type == "MIX_SHADER" and not mix.inputs[1].is_linked  # no light for non-camera rays
     assert mix.inputs[2].links[0].from_node.name == "Background"
     factor = mix.inputs["Fac"].links[0].from_node
-    if keep_glossy:
-        assert factor.operation == "MAXIMUM"
-        assert {link.from_socket.name for s in factor.inputs[:2] for link in s.links} == {"Is Camera Ray",
-                                                                                        "Is Glossy Ray"}
+    visibility = world.cycles_visibility
+    if keep_glossy:  # 1 - Is Diffuse Ray, and Cycles' diffuse and volume rays do not see the world
+        assert factor.operation == "SUBTRACT" and factor.inputs[0].default_value == 1.0
+        assert factor.inputs[1].links[0].from_socket.name == "Is Diffuse Ray"
+        assert (visibility.camera, visibility.glossy, visibility.diffuse, visibility.scatter) == (True, True, False,
+                                                                                                  False)
     else:
         assert mix.inputs["Fac"].links[0].from_socket.name == "Is Camera Ray"
+        assert visibility.diffuse and visibility.scatter
     bpy.ops.world.median_cut_lights(count=4, keep_glossy=not keep_glossy)  # a re-run changes nodes, not the record
     bpy.ops.world.median_cut_lights_clear()
     assert world_tree_snapshot(world) == before

@@ -15,7 +15,7 @@ from ...core.world_mix import MapSource, mix_world_maps
 from ..lamps import constellation_lamps, constellation_world, create_constellation
 from ..preview import show_region_preview
 from ..properties import CORE_METHODS, LIGHT_OPTION_NAMES, SUN_ANGLE_RULES, light_options
-from ..render_settings import give_eevee_shadows
+from ..render_settings import set_constellation_render_settings
 from ..rig import build_rig, followable_hdri, remove_rotation_offset
 from ..world_probe import branches_note, find_world_probe, read_probe_pixels
 from ..world_visibility import hide_world_lighting, restore_world_lighting
@@ -29,8 +29,10 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
     ('HARD': angle 0; 'REGION': each region's angular diameter; 'SPREAD': the cone its light is
     spread over; both times angle_scale),
     hide_world_lighting (world stays visible to the camera only), keep_glossy (the world also
-    lights glossy reflections and the lamps then light diffuse only), preview (make the 'Median Cut Regions' image). Re-running replaces the
-    previous lamps; on any error the scene is left as it was
+    lights glossy reflections and the lamps then light diffuse only), light_sampling ('UNIFORM':
+    Cycles' light tree off; 'LIGHT_TREE': on), preview (make the 'Median Cut Regions' image).
+    Re-running replaces the previous lamps; Clear restores every scene and world setting changed;
+    on any error the scene is left as it was
     """
 
     bl_idname = "world.median_cut_lights"
@@ -84,8 +86,9 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         world_in_reflections = self.hide_world_lighting and self.keep_glossy
         collection = create_constellation(scene, light_set, SUN_ANGLE_RULES[self.shadow_softness], self.angle_scale,
                                           document, in_reflections=not world_in_reflections, world=probe.world)
-        budget = give_eevee_shadows(scene, constellation_lamps(collection),
-                                    [light.strength for light in light_set.lights])
+        budget = set_constellation_render_settings(scene, constellation_lamps(collection),
+                                                   [light.strength for light in light_set.lights],
+                                                   cycles_light_tree=self.light_sampling == "LIGHT_TREE")
         followed = followable_hdri(probe)
         if followed is not None:
             build_rig(scene, collection, probe.world, followed, light_set)
