@@ -13,7 +13,7 @@ import bpy
 from mathutils import Vector
 
 from ..core.light_list import light_list_document
-from ..core.lights import sun_angle
+from ..core.lights import sun_angle, sun_strength
 
 COLLECTION_NAME = "Median Cut Lights"
 LAMP_NAME = "Median Cut Light"  # followed by the light's index
@@ -27,9 +27,10 @@ def create_constellation(scene, light_set, sun_angle_rule="hard", angle_scale=1.
                          in_reflections=True, world=None):
     """Replace the scene's constellation with one sun per light of ``light_set``.
 
-    Each sun's strength is its light's irradiance, its colour the light's colour and its
-    -Z axis points along -direction (light travels from the light's direction). Its angle is
-    core.lights.sun_angle under ``sun_angle_rule`` ("hard", "region" or "spread") times ``angle_scale``.
+    Each sun's colour is its light's colour and its -Z axis points along -direction (light
+    travels from the light's direction). Its angle is core.lights.sun_angle under
+    ``sun_angle_rule`` ("hard", "region" or "spread") times ``angle_scale``, and its strength
+    core.lights.sun_strength: the light's irradiance, times the cone's mean cosine when it has an angle.
     ``document`` is the light-list dict kept for export (built without a source if omitted).
     ``in_reflections`` False makes the suns invisible to glossy rays (Cycles), for when the
     world itself still lights reflections: the light is then not counted twice. ``world`` is
@@ -45,9 +46,9 @@ def create_constellation(scene, light_set, sun_angle_rule="hard", angle_scale=1.
     for index, light in enumerate(light_set.lights):
         name = f"{LAMP_NAME} {index:0{digits}d}"
         sun = bpy.data.lights.new(name, "SUN")
-        sun.energy = light.strength
-        sun.color = light.color
         sun.angle = sun_angle(light, sun_angle_rule, angle_scale)
+        sun.energy = sun_strength(light.strength, sun.angle)
+        sun.color = light.color
         lamp = bpy.data.objects.new(name, sun)
         lamp.rotation_mode = "QUATERNION"
         lamp.rotation_quaternion = Vector(light.direction).to_track_quat("Z", "Y")

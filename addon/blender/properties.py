@@ -38,13 +38,13 @@ def light_options():
             name="Angle Scale", default=1.0, min=0.0, soft_max=2.0,
             description="Multiplies each sun's angle (Region Size and Energy Spread shadows)"),
         "light_sampling": EnumProperty(
-            name="Cycles Light Sampling", default="UNIFORM",
-            items=[("UNIFORM", "Uniform",
-                    "Switch Cycles' light tree off (restored by Clear): every sun is picked as often, which "
-                    "suits suns of equal energy; measured faster and less noisy for constellations (README)"),
-                   ("LIGHT_TREE", "Light Tree",
-                    "Keep Cycles' light tree on: it picks lights by power and orientation but scans every sun "
-                    "for each sample")],
+            name="Cycles Light Sampling", default="LIGHT_TREE",
+            items=[("LIGHT_TREE", "Light Tree",
+                    "Cycles' light tree on (Blender's default): it weighs every sun and the world by power and "
+                    "orientation; measured up to 5x less noisy on probes with a few bright sources (README)"),
+                   ("UNIFORM", "Uniform",
+                    "Cycles' light tree off (restored by Clear): every sun is picked as often, which suits suns "
+                    "of equal energy on smooth skies and skips the tree's scan of all suns")],
             description="How Cycles picks among the suns for each light sample"),
         "hide_world_lighting": BoolProperty(
             name="Hide World Lighting", default=True,

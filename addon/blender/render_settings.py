@@ -9,9 +9,9 @@ EEVEE: every sun's shadow needs pages of the scene's shadow pool, and tens of su
 the default one ("Shadow buffer full": most suns then lose their shadows). The pool size, the
 shadow resolution scale and which suns cast shadows follow core.eevee_shadows' budget.
 
-Cycles: its light tree puts every sun and the world in one group that it scans for every
-light sample; without the tree every light is picked with the same probability, which suits
-suns of equal energy (README, "Cycles' light tree and many suns").
+Cycles: the light tree (on by default) weighs every sun and the world by power and orientation;
+off, every light is picked as often. The tree is measured far less noisy where a probe has a few
+bright sources and the world also lights reflections (README, "Cycles' light sampling").
 """
 
 import json

@@ -30,7 +30,7 @@ from ..core.color import luminance
 from ..core.mapping import (following_turn, rig_local_direction, rig_lookup_matrix, rotation_euler_degrees,
                             same_direction_map)
 from ..core.probe import ProbeError
-from ..core.sphere import euler_matrix
+from ..core.sphere import cone_mean_cosine, euler_matrix
 from .lamps import (LAMP_KEY, OWNER_KEY, constellation_document, constellation_lamps, constellation_objects,
                     constellation_world, find_constellation)
 from .world_probe import find_world_probe
@@ -107,11 +107,14 @@ def build_rig(scene, collection, world, hdri, light_set):
         lamp.parent = leaf
         lamp.rotation_quaternion = Vector(rig_local_direction(light.direction, hdri.lookup_matrix,
                                                               plan.fixed_matrix)).to_track_quat("Z", "Y")
-        _drive(lamp.data, "energy", None, f"strength * {light.strength / bg_strength!r} * intensity",
-               {"strength": strength, "intensity": _own(rig, INTENSITY)})
+        energy = f"strength * {light.strength / bg_strength!r} * intensity"
         if lamp.data.angle > 0.0:
-            _drive(lamp.data, "angle", None, f"min({lamp.data.angle!r} * softness, {math.pi!r})",
-                   {"softness": _own(rig, SOFTNESS)})
+            angle = f"min({lamp.data.angle!r} * softness, {math.pi!r})"
+            _drive(lamp.data, "angle", None, angle, {"softness": _own(rig, SOFTNESS)})
+            _drive(lamp.data, "energy", None, f"{energy} * (1 + cos({angle} / 2)) / 2",  # core.lights.sun_strength
+                   {"strength": strength, "intensity": _own(rig, INTENSITY), "softness": _own(rig, SOFTNESS)})
+        else:
+            _drive(lamp.data, "energy", None, energy, {"strength": strength, "intensity": _own(rig, INTENSITY)})
     rig[IMAGE_KEY] = hdri.image
     rig[RIG_KEY] = json.dumps({"image": _image_signature(hdri.image), "weight": hdri.strength / bg_strength,
                                "turns": [_turn_record(turn) for _, turn in plan.followed],
@@ -232,9 +235,10 @@ def light_list_now(scene, depsgraph):
         lamp = lamps.get(index)
         if lamp is not None:
             color = [float(c) for c in lamp.data.color]
+            strength = lamp.data.energy / float(cone_mean_cosine(lamp.data.angle))  # undoes core.lights.sun_strength
             lights.append({**light, "direction": list(_world_direction(lamp)),
-                           "rgb": [lamp.data.energy * c for c in color], "strength": lamp.data.energy,
-                           "color": color, "sun_angle": lamp.data.angle})
+                           "rgb": [strength * c for c in color], "strength": strength, "color": color,
+                           "sun_angle": lamp.data.angle, "sun_strength": lamp.data.energy})
     made_strength = sum(light["strength"] for light in document["lights"])
     total_rgb = np.sum([light["rgb"] for light in lights], axis=0) if lights else np.zeros(3)
     document.update(count=len(lights), lights=lights, total_rgb=[float(c) for c in total_rgb],

@@ -10,7 +10,7 @@ from dataclasses import fields
 
 from .output_file import write_bytes_atomically
 
-from .lights import Light, LightSet, sun_angle
+from .lights import Light, LightSet, sun_angle, sun_strength
 
 FORMAT = "median-cut-lights"
 VERSION = 1
@@ -32,17 +32,20 @@ def light_list_document(light_set, source_path, source_sha256, extra=None, sun_a
         "horizon_split": light_set.horizon_split,
         "sun_angle_rule": {"rule": sun_angle_rule, "scale": sun_angle_scale},
         "total_rgb": list(light_set.total_rgb),
-        "lights": [
-            {"direction": list(light.direction), "rgb": list(light.rgb), "strength": light.strength,
-             "color": list(light.color), "solid_angle": light.solid_angle, "angle": light.angle,
-             "spread_angle": light.spread_angle, "sun_angle": sun_angle(light, sun_angle_rule, sun_angle_scale),
-             "region": list(light.region), "centroid_px": list(light.centroid_px)}
-            for light in light_set.lights
-        ],
+        "lights": [_light_entry(light, sun_angle(light, sun_angle_rule, sun_angle_scale)) for light in light_set.lights],
     }
     document.update(extra or {})
     return document
 
+
+
+def _light_entry(light, angle):
+    """One light of the document, with the angle and Strength of the Blender sun standing for it."""
+    return {"direction": list(light.direction), "rgb": list(light.rgb), "strength": light.strength,
+            "color": list(light.color), "solid_angle": light.solid_angle, "angle": light.angle,
+            "spread_angle": light.spread_angle, "sun_angle": angle,
+            "sun_strength": sun_strength(light.strength, angle),
+            "region": list(light.region), "centroid_px": list(light.centroid_px)}
 
 def write_json_atomically(path, document):
     """Write ``document`` to ``path`` all or nothing (see output_file). NaN and infinity are

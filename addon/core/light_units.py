@@ -5,8 +5,11 @@ W·m⁻²·sr⁻¹) that it delivers to a surface facing it. Every format stores
 renderer multiplies back to the same ``rgb``; only how the product is split differs:
 
     light-list JSON, Blender sun   strength = Y(rgb)  (Rec. 709 luminance)     color = rgb / strength
-    USD UsdLuxDistantLight         inputs:intensity = Y(rgb)                   inputs:color = rgb / Y(rgb)
-      (inputs:normalize = true, inputs:exposure 0: intensity × color is the irradiance whatever the angle)
+    USD UsdLuxDistantLight         inputs:intensity = Y(rgb) × c               inputs:color = rgb / Y(rgb)
+      (inputs:normalize = true, inputs:exposure 0: intensity × color is the irradiance at normal
+       incidence whatever the angle, as a Blender sun's Strength is; c = (1 + cos(angle/2)) / 2 is
+       the cone's mean cosine, 1 for a hard light, so that the cone's light summed over directions
+       is rgb, as lights.sun_strength gives a Blender sun)
     glTF KHR_lights_punctual       intensity = 683 lm/W × max(rgb)  (lux)      color = rgb / max(rgb)
       (directional; color must lie in [0, 1], so it is scaled by its largest channel;
        intensity × color / 683 = rgb, as Blender's glTF importer reads it in its default
@@ -25,15 +28,17 @@ glTF exporter and importer make.
 import numpy as np
 
 from .color import luminance
+from .lights import sun_strength
 
 LUMENS_PER_WATT = 683.0  # Blender's glTF add-on: PBR_WATTS_TO_LUMENS
 
 
-def usd_intensity_color(rgb):
-    """(inputs:intensity, inputs:color) of a UsdLuxDistantLight with inputs:normalize true."""
+def usd_intensity_color(rgb, angle=0.0):
+    """(inputs:intensity, inputs:color) of a UsdLuxDistantLight with inputs:normalize true and
+    inputs:angle ``angle`` (radians, full diameter)."""
     rgb = np.asarray(rgb, np.float64)
     strength = float(luminance(rgb))
-    return strength, _scaled_color(rgb, strength)
+    return sun_strength(strength, angle), _scaled_color(rgb, strength)
 
 
 def gltf_intensity_color(rgb):

@@ -1,8 +1,15 @@
 """From regions to lights: direction, irradiance and size of each region's light.
 
 A region's light sits at the energy-weighted mean of its pixel directions; its rgb is the
-region's summed radiance times solid angle, which is exactly the irradiance a Blender sun
-must have to deliver the same light to a surface facing it.
+region's summed radiance times solid angle, which is exactly the irradiance a point-like
+(hard) Blender sun must have to deliver the same light to a surface facing it.
+
+A sun with an angle keeps its irradiance at normal incidence at its Strength S, whatever the
+angle (measured in Cycles and EEVEE, 0 to 150 degrees): it is a cone of half-angle a with the
+uniform radiance S / (pi sin^2 a), so it sends S * 2 / (1 + cos a) in all, up to 3.7 times S at
+150 degrees. A soft sun therefore gets S = rgb times its cone's mean cosine (1 + cos a) / 2
+(sun_strength): its light summed over directions is then the region's, as a hard sun's is, and
+the surfaces around it get the region's energy, not more.
 
 Two sizes are kept for a sun's angle (its angular diameter, which sets how soft its shadows
 are): ``angle``, the cone of the region's solid angle, and ``spread_angle``, the cone over
@@ -26,8 +33,8 @@ import numpy as np
 
 from .color import REC709_LUMA, luminance
 from .parallel import in_threads
-from .sphere import (column_azimuths, cone_angle, mean_cosine_cone_angle, pixel_direction, row_polar_angles,
-                     row_solid_angles)
+from .sphere import (column_azimuths, cone_angle, cone_mean_cosine, mean_cosine_cone_angle, pixel_direction,
+                     row_polar_angles, row_solid_angles)
 
 CHUNK_PIXELS = 1 << 16  # pixels converted to float64 per step: their 1.5 MB stay in cache
 
@@ -56,6 +63,13 @@ def sun_angle(light, rule, scale=1.0):
         raise ValueError(f"sun angle rule must be one of {SUN_ANGLE_RULES}, got {rule!r}")
     size = {"hard": 0.0, "region": light.angle, "spread": light.spread_angle}[rule]
     return float(min(size * scale, MAX_SUN_ANGLE))
+
+
+def sun_strength(light_strength, angle):
+    """The Strength of a Blender (or UsdLux, normalized) sun of full ``angle`` whose light summed
+    over its cone is ``light_strength`` (a Light's strength or one rgb channel): times the cone's
+    mean cosine, since such a sun keeps its Strength as the irradiance at normal incidence."""
+    return float(light_strength * cone_mean_cosine(angle))
 
 
 @dataclass(frozen=True)

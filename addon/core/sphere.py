@@ -80,3 +80,9 @@ def mean_cosine_cone_angle(mean_cosine):
     """Full apex angle of the uniform cone whose directions have mean cosine ``mean_cosine`` to its
     axis: (1 + cos a) / 2 = mean cosine, so the diameter is 2*acos(2 * mean_cosine - 1)."""
     return 2.0 * np.arccos(np.clip(2.0 * np.asarray(mean_cosine, np.float64) - 1.0, -1.0, 1.0))
+
+
+def cone_mean_cosine(angle):
+    """Mean cosine to its axis of the directions in a uniform cone of full apex angle ``angle``:
+    (1 + cos(angle / 2)) / 2; the inverse of mean_cosine_cone_angle."""
+    return 0.5 * (1.0 + np.cos(0.5 * np.asarray(angle, np.float64)))

@@ -41,7 +41,7 @@ def light_list_stage(document):
     digits = len(str(max(len(document["lights"]) - 1, 0)))
     for index, light in enumerate(document["lights"]):
         distant = UsdLux.DistantLight.Define(stage, f"{ROOT_PATH}/{LIGHT_NAME}{index:0{digits}d}")
-        intensity, color = usd_intensity_color(light["rgb"])
+        intensity, color = usd_intensity_color(light["rgb"], light["sun_angle"])
         distant.CreateIntensityAttr(intensity)
         distant.CreateColorAttr(Gf.Vec3f(*color))
         distant.CreateNormalizeAttr(True)

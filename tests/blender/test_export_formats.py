@@ -55,8 +55,13 @@ def test_blenders_gltf_importer_gives_back_our_directions_and_irradiance(constel
 def test_pxr_reads_our_operators_usd(constellation, tmp_path):
     assert bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / "lights.usda")) == {"FINISHED"}
     _, lights = usd_lights(tmp_path / "lights.usda")
-    np.testing.assert_allclose(sum(intensity * color for _, intensity, color, _, _ in lights),
-                               constellation["total_rgb"], rtol=1e-6)
+    # normalized distant lights: intensity is the irradiance at normal incidence, as a Blender sun's
+    # Strength is, so the region-size cone's rgb comes with its mean cosine and equals the lamp's Strength
+    for (_, intensity, color, _, _), light in zip(lights, constellation["lights"]):
+        mean_cosine = (1.0 + math.cos(light["sun_angle"] / 2.0)) / 2.0
+        np.testing.assert_allclose(intensity * color, mean_cosine * np.asarray(light["rgb"]), rtol=1e-6)
+    assert sorted(intensity for _, intensity, *_ in lights) == pytest.approx(
+        sorted(obj.data.energy for obj in bpy.data.objects if obj.type == "LIGHT"), rel=1e-6)
     np.testing.assert_allclose([angle for *_, angle, _ in lights],
                                [math.degrees(light["sun_angle"]) for light in constellation["lights"]], rtol=1e-6)
 
@@ -79,7 +84,7 @@ def test_blenders_usd_importer_makes_suns_four_times_brighter_and_twice_as_wide(
     assert len(suns) == 16
     for (direction, energy, color, angle), light in zip(suns, constellation["lights"]):
         np.testing.assert_allclose(direction, light["direction"], atol=1e-5)
-        assert np.isclose(energy / light["strength"], 4.0, rtol=1e-6)
+        assert np.isclose(energy / light["sun_strength"], 4.0, rtol=1e-6)
         np.testing.assert_allclose(color, light["color"], rtol=1e-6)
         assert np.isclose(angle / light["sun_angle"], 2.0, rtol=1e-6)
 

@@ -122,3 +122,24 @@ def test_a_horizon_split_keeps_sky_light_above_the_ground(empty_file, tmp_path):
     world = renders["world"].mean()
     assert renders["straddling"].mean() < 0.05 * world
     assert 0.8 * world < renders["split"].mean() < 1.4 * world
+
+
+def test_a_soft_sun_brings_its_regions_light_not_more(empty_file, tmp_path):
+    """A uniform cap 40 degrees around the zenith over a black ground, as one sun. Blender keeps a sun's
+    Strength as the irradiance at normal incidence whatever its angle; the open ground (normal up, the
+    cap's axis) gets the cap's sum E cos theta = sum E (1 + cos 40) / 2, 0.883 of its energy sum E.
+    A hard sun of Strength sum E gives the ground all of sum E (a point light's error, +13 %); the
+    spread cone (the cap itself) gives the world's light when its Strength is sum E times the cone's
+    mean cosine, and 13 % too much when it is sum E."""
+    height = 64
+    theta = np.pi * (np.arange(height) + 0.5) / height
+    rgb = np.zeros((height, 2 * height, 3), np.float32)
+    rgb[theta < np.radians(40.0)] = 5.0
+    renders = render_world_and_lamps(empty_file, tmp_path, rgb, {
+        softness: {"count": 1, "shadow_softness": softness} for softness in ("HARD", "SPREAD")})
+    open_ground = renders["world"] > 0.9 * np.percentile(renders["world"], 90)
+    assert open_ground.mean() > 0.3
+    ratio = {name: renders[name][open_ground].mean() / renders["world"][open_ground].mean() for name in ("HARD",
+                                                                                                         "SPREAD")}
+    assert ratio["SPREAD"] == pytest.approx(1.0, abs=0.03), ratio
+    assert ratio["HARD"] == pytest.approx(2.0 / (1.0 + np.cos(np.radians(40.0))), abs=0.03), ratio

@@ -22,8 +22,8 @@ from tests.conftest import REPO
 from tests.core import oracles
 from tests.exr_files import write_exr
 
-LIGHT_KEYS = {"direction", "rgb", "strength", "color", "solid_angle", "angle", "spread_angle", "sun_angle", "region",
-              "centroid_px"}
+LIGHT_KEYS = {"direction", "rgb", "strength", "color", "solid_angle", "angle", "spread_angle", "sun_angle", "sun_strength",
+              "region", "centroid_px"}
 
 
 def run_cli(*arguments):

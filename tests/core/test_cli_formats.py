@@ -38,8 +38,9 @@ def test_usd_by_suffix_holds_the_same_lights_as_the_json(tmp_path, probe, json_l
     assert result.returncode == 0, result.stderr
     assert name in result.stdout
     _, lights = usd_lights(tmp_path / name)
-    np.testing.assert_allclose([intensity * color for _, intensity, color, _, _ in lights],
-                               [light["rgb"] for light in json_lights["lights"]], rtol=1e-6)
+    np.testing.assert_allclose([intensity * color for _, intensity, color, _, _ in lights],  # normal incidence
+                               [np.asarray(light["rgb"]) * (1.0 + np.cos(light["sun_angle"] / 2.0)) / 2.0
+                                for light in json_lights["lights"]], rtol=1e-6)
     np.testing.assert_allclose([direction for *_, direction in lights],
                                [light["direction"] for light in json_lights["lights"]], atol=1e-6)
 

@@ -48,10 +48,10 @@ def test_usd_irradiance_angles_and_orientation_read_back_with_pxr(tmp_path, docu
     assert stage.GetDefaultPrim().GetPath() == Sdf.Path("/MedianCutLights")
     parents = [prim.GetParent().GetPath() for prim, *_ in lights]
     assert parents == [Sdf.Path("/MedianCutLights")] * document["count"]
-    np.testing.assert_allclose(sum(intensity * color for _, intensity, color, _, _ in lights),
-                               document["total_rgb"], rtol=1e-6)
     for (prim, intensity, color, angle, direction), light in zip(lights, document["lights"]):
-        np.testing.assert_allclose(intensity * color, light["rgb"], rtol=1e-6, atol=1e-12)
+        # normalized: intensity x color is the irradiance at normal incidence, the cone's mean cosine of rgb
+        mean_cosine = (1.0 + np.cos(light["sun_angle"] / 2.0)) / 2.0
+        np.testing.assert_allclose(intensity * color, mean_cosine * np.asarray(light["rgb"]), rtol=1e-6, atol=1e-12)
         assert np.isclose(angle, np.degrees(light["sun_angle"]), rtol=1e-6)
         assert prim.GetAttribute("inputs:normalize").Get() is True
         np.testing.assert_allclose(direction, light["direction"], atol=1e-6)

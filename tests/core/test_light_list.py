@@ -20,6 +20,8 @@ def test_the_document_has_every_documented_key():
     light = {"direction": [0.0, 0.6, 0.8], "rgb": [1.0, 2.0, 3.0], "strength": 1.8682, "color": [0.5, 1.0, 1.5],
              "solid_angle": 0.25, "angle": 0.56, "spread_angle": 0.3, "sun_angle": 0.56, "region": [0, 1, 4, 3],
              "centroid_px": [2.5, 1.75]}
+    for entry in document["lights"]:  # a region-size sun of 0.56 rad: its cone's mean cosine (1 + cos 0.28) / 2
+        assert entry.pop("sun_strength") == pytest.approx(1.8682 * 0.98052772, rel=1e-8)
     assert document == {
         "format": "median-cut-lights", "version": 1,
         "source": {"path": "/probes/sky.exr", "width": 8, "height": 4, "sha256": "ab" * 32},
@@ -31,6 +33,7 @@ def test_the_document_has_every_documented_key():
     spread = light_list_document(LIGHT_SET, "p", "s", sun_angle_rule="spread", sun_angle_scale=2.0)
     assert spread["sun_angle_rule"] == {"rule": "spread", "scale": 2.0}
     assert [light["sun_angle"] for light in spread["lights"]] == [0.6, 0.6]  # 2 x 0.3
+    assert [light["sun_strength"] for light in light_list_document(LIGHT_SET, "p", "s", sun_angle_rule="hard")["lights"]] == [1.8682] * 2
     assert light_set_from_document(document) == LIGHT_SET
 
 

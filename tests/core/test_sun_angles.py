@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from addon.core.extract import extract_lights
-from addon.core.lights import sun_angle
+from addon.core.lights import sun_angle, sun_strength
 from addon.core.sphere import pixel_direction
 
 
@@ -75,3 +75,20 @@ def test_an_unknown_rule_is_refused():
     light = extract_lights(np.ones((4, 8, 3), np.float32), 1).lights[0]
     with pytest.raises(ValueError, match="sun angle rule"):
         sun_angle(light, "soft")
+
+
+@given(st.floats(0.0, np.pi))
+def test_a_soft_suns_strength_is_its_light_times_the_mean_cosine_over_its_cone(angle):
+    """A Blender sun of Strength S and angle 2a has uniform radiance S / (pi sin^2 a) over its cone
+    (README), so its light summed over directions is S times the cone's solid angle over pi sin^2 a;
+    sun_strength must make that sum the light's own. The sum is integrated here by the midpoint rule
+    over the cone's polar angle, independently of sun_strength's closed form."""
+    half = angle / 2.0
+    strength = sun_strength(2.5, angle)
+    if half < 1e-6:
+        assert strength == pytest.approx(2.5, rel=1e-12)
+        return
+    steps = 4096
+    theta = (np.arange(steps) + 0.5) * half / steps
+    solid_angle = 2.0 * np.pi * np.sum(np.sin(theta)) * half / steps
+    assert strength * solid_angle / (np.pi * np.sin(half) ** 2) == pytest.approx(2.5, rel=1e-6)

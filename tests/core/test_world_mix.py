@@ -150,7 +150,7 @@ def test_each_map_is_seen_through_its_own_lookup(first_rotation, second_rotation
         expected = (first_weight * (np.pi + 0.6 * np.pi * (first_lookup.T @ first_axis) @ normal)
                     + second_weight * (np.pi + 0.6 * np.pi * (second_lookup.T @ second_axis) @ normal))
         got = world.strength_scale * discrete_irradiance(world.radiance, world.lookup_matrix, normal)
-        assert got == pytest.approx(expected, rel=0.02)  # a wrong turn is off by tens of %
+        assert got == pytest.approx(expected, rel=0.03)  # resampled 16 rows onto 24: up to 2.0 % seen; a wrong turn is off by tens of %
 
 
 @pytest.mark.parametrize("source, constant, message", [
