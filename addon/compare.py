@@ -2,6 +2,7 @@
 
 Inside Blender:  blender --background blend_scenes/course_scene.blend --python addon/compare.py -- [options]
 With bpy:        python addon/compare.py --scene blend_scenes/course_scene.blend [options]
+One render:      python addon/compare.py render --scene … --hdri … --method lamps --count 16 --samples 16 --out DIR
 
 Only start-up lives here (finding the repository, telling the two ways apart, registering the
 add-on from the source tree); the work is in addon/comparison/.
@@ -21,6 +22,8 @@ def main():
     from addon.comparison.options import parse_options, script_arguments
 
     arguments = script_arguments(inside_blender=INSIDE_BLENDER)
+    if arguments[:1] == ["render"]:
+        return render_one(arguments[1:])
     import bpy
 
     # Blender swallows Ctrl+C, and Python could only act on it after the render in progress.
@@ -31,16 +34,30 @@ def main():
     options = parse_options(arguments, default_probe_folder=probes or None)
 
     import addon
+    from addon.cluster import ClusterError
     from addon.comparison.runner import OutFolderError, run
 
     addon.register()
     try:
         return run(options)
-    except OutFolderError as error:
+    except (OutFolderError, ClusterError) as error:
         print(f"compare: error: {error}", file=sys.stderr)
         return 2
     finally:
         addon.unregister()  # the bpy 4.2 module crashes at exit while add-on classes are registered
+
+
+def render_one(arguments):
+    """``compare.py render …``: one variant into a folder, as a farm manager's plain command."""
+    import addon
+    from addon.comparison import render_step
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    addon.register()
+    try:
+        return render_step.main(arguments)
+    finally:
+        addon.unregister()
 
 
 if __name__ == "__main__":

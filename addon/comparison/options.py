@@ -10,6 +10,7 @@ import os
 import sys
 import tempfile
 
+from ..cluster import add_cluster_options, cluster_option_problem
 from ..core.probe import ProbeError
 from ..core.probe_file import read_probe_pixels
 
@@ -181,7 +182,9 @@ def build_parser():
                         help="folder for results.json, images and index.html (default: out/compare)")
     parser.add_argument("--force", action="store_true",
                         help="render everything again instead of reusing results already in --out")
+    add_cluster_options(parser, "render", "renders")
     return parser
+
 
 
 def parse_options(argv, default_probe_folder=None):
@@ -234,6 +237,9 @@ def check_options(options, default_probe_folder):
     options.world_samples = sorted(set(options.world_samples))
     options.out = os.path.abspath(options.out)
     check_writable_folder(options.out)
+    problem = cluster_option_problem(options)
+    if problem:
+        raise OptionError(problem)
 
 
 def lamp_shadows(options):

@@ -229,10 +229,11 @@ class Progress:
     4-spp renders; an engine with no finished render yet is estimated from the others.
     """
 
-    def __init__(self, variants, names, stream=sys.stderr):
+    def __init__(self, variants, names, stream=sys.stderr, parallel=1):
         self.variants = variants
         self.names = names  # probe path -> how the lines name it (probe_names)
         self.stream = stream
+        self.parallel = parallel  # renders made at once (cluster workers): they share the time left
         self.finished = {}  # engine: [(samples, seconds)]
         self.start = time.perf_counter()
 
@@ -248,9 +249,12 @@ class Progress:
         overhead = max(mean_t - slope * mean_s, 0.0)
         return overhead + slope * variant.samples
 
-    def report(self, index, variant, seconds, failure):
+    def report(self, index, variant, seconds, failure, remaining=None):
+        """``remaining``: the variants still to make, where they do not end in order (default: those after
+        ``index``)."""
         self.finished.setdefault(variant.engine, []).append((variant.samples, seconds))
-        left = sum(self.estimate(v) for v in self.variants[index + 1:])
+        remaining = self.variants[index + 1:] if remaining is None else remaining
+        left = sum(self.estimate(v) for v in remaining) / self.parallel
         outcome = f"FAILED: {failure}" if failure else f"{seconds:.1f} s"
         print(f"[{index + 1}/{len(self.variants)}] {variant.describe(self.names[variant.probe])}: {outcome}"
               f" (elapsed {clock(time.perf_counter() - self.start)}, about {clock(left)} left)",
@@ -262,16 +266,17 @@ def clock(seconds):
     return f"{minutes}:{seconds:02d}"
 
 
-def render_variant(variant, options, out, label):
+def render_variant(variant, options, out, label, threads=0):
     """Render one variant from a fresh load of the scene into renders/``label``/; its results.json
-    entry (without metrics)."""
+    entry (without metrics). ``threads``: the render threads, 0 for the scene's own setting."""
     scene = blender_scene.open_scene(options.scene)
     blender_scene.set_probe(scene, variant.probe, options.rotation)
     if options.materials == "diffuse":
         blender_scene.make_materials_diffuse(scene, DIFFUSE_ALBEDO)
     blender_scene.configure_render(scene, variant.engine, variant.samples, options.resolution_percent,
-                                   variant.seed)
+                                   variant.seed, threads)
     stem = output_stem(variant, label)
+    os.makedirs(os.path.dirname(os.path.join(out, stem)), exist_ok=True)  # the lamps' list comes before the EXR
     entry = {"seed": variant.seed, "error": None}
     if variant.method == "lamps":
         seconds, document = blender_scene.add_lamps(scene, variant.count, variant.split, variant.horizon_split,
@@ -283,6 +288,17 @@ def render_variant(variant, options, out, label):
     seconds = blender_scene.render_exr(scene, os.path.join(out, stem + ".exr"))
     entry.update(render_seconds=round(seconds, 3), exr=stem + ".exr")
     return entry
+
+
+def attempt_render(variant, options, out, label, threads=0):
+    """render_variant's fields and None, or no fields and why it failed: a failed variant must not cost
+    the others."""
+    try:
+        return render_variant(variant, options, out, label, threads), None
+    except blender_scene.RenderFailure as error:
+        return {}, str(error)
+    except Exception as error:
+        return {}, f"{type(error).__name__}: {error}"
 
 
 def new_entry(variant, resolution):
@@ -327,19 +343,19 @@ def run_in_locked_folder(options, stream):
           f"{ledger.path})", file=stream, flush=True)
     labels = probe_labels(ledger.probes())
     progress = Progress(todo, probe_names(ledger.probes()), stream)
-    for index, variant in enumerate(todo):
-        entry = new_entry(variant, resolution)
-        start = time.perf_counter()
-        failure = None
-        try:
-            entry.update(render_variant(variant, options, options.out, labels[variant.probe]))
-        except blender_scene.RenderFailure as error:
-            failure = str(error)
-        except Exception as error:  # a failed variant must not cost the others
-            failure = f"{type(error).__name__}: {error}"
-        entry["error"] = failure
-        ledger.record(entry)
-        progress.report(index, variant, entry["render_seconds"] or time.perf_counter() - start, failure)
+    if options.workers or options.scheduler:
+        if todo:
+            from .distributed import render_on_cluster
+
+            render_on_cluster(todo, options, ledger, labels, progress, resolution, stream)
+    else:
+        for index, variant in enumerate(todo):
+            entry = new_entry(variant, resolution)
+            start = time.perf_counter()
+            fields, failure = attempt_render(variant, options, options.out, labels[variant.probe])
+            entry.update(fields, error=failure)
+            ledger.record(entry)
+            progress.report(index, variant, entry["render_seconds"] or time.perf_counter() - start, failure)
     finish(ledger, options, stream)
     print_summary(ledger.document["renders"], stream)
     failed = [e for e in ledger.document["renders"] if e["error"]]

@@ -68,11 +68,12 @@ def eevee_engine_id():
     return next(engine for engine in ("BLENDER_EEVEE_NEXT", "BLENDER_EEVEE") if engine in ids)
 
 
-def configure_render(scene, engine, samples, resolution_percent, seed=0):
+def configure_render(scene, engine, samples, resolution_percent, seed=0, threads=0):
     """Repeatable settings: fixed seed, no denoising, no adaptive sampling, float EXR output.
 
     ``engine`` is "CYCLES" or "EEVEE"; ``samples`` are Cycles path samples or EEVEE render samples
-    (EEVEE is deterministic: it has no seed)."""
+    (EEVEE is deterministic: it has no seed). ``threads`` fixes the render threads (a cluster worker's
+    share of its machine's cores); 0 leaves the scene's own setting."""
     scene.render.engine = eevee_engine_id() if engine == "EEVEE" else engine
     scene.render.resolution_percentage = resolution_percent
     scene.eevee.taa_render_samples = samples
@@ -91,6 +92,9 @@ def configure_render(scene, engine, samples, resolution_percent, seed=0):
     scene.render.use_file_extension = False
     scene.render.use_compositing = False
     scene.render.use_sequencer = False
+    if threads:
+        scene.render.threads_mode = "FIXED"
+        scene.render.threads = threads
 
 
 def render_resolution(scene):

@@ -1,0 +1,209 @@
+"""Dask for the commands that spread their work over processes or machines (``compare.py --workers``
+or ``--scheduler``, ``extract-many``): a local cluster or an existing one, one-line errors, the same
+code on every worker, and the input files sent to each worker that needs them once.
+
+Imported only for --workers and --scheduler: Blender's own Python may lack dask, and the sequential
+paths never import it. No shared file system is assumed: a task gets its input files' bytes from
+the cluster, and its results come back to the client, which alone writes into the output folder.
+"""
+
+import contextlib
+import hashlib
+import logging
+import os
+import secrets
+import socket
+import sys
+import tempfile
+
+from .core.output_file import write_bytes_atomically
+
+ADDON_FOLDER = os.path.dirname(os.path.abspath(__file__))
+REPO_ROOT = os.path.dirname(ADDON_FOLDER)
+INPUT_CACHE = "median-cut-lights-inputs"  # per host, under the temporary folder: copies named by content hash
+WORKER_WAIT_SECONDS = 60  # how long an existing cluster may take to show its first worker
+TASKS_PER_WORKER = 2  # submitted ahead of the results: every worker stays busy, the scheduler holds few inputs
+
+
+class ClusterError(Exception):
+    """The cluster cannot be used as asked; the message is the whole line shown to the user (exit 2)."""
+
+
+def add_cluster_options(parser, task, tasks):
+    """--workers N | --scheduler ADDRESS: the Dask cluster that does the work (README, "On a cluster")."""
+    from .comparison.options import positive_int
+
+    cluster = parser.add_mutually_exclusive_group()
+    cluster.add_argument("--workers", type=positive_int, metavar="N",
+                         help=f"start a local Dask cluster of N worker processes, each making one {task} at a time "
+                              f"with its share of the CPU cores (needs dask and distributed; default: the {tasks} "
+                              "one after another in this process)")
+    cluster.add_argument("--scheduler", metavar="ADDRESS",
+                         help=f"make the {tasks} on the running Dask cluster whose scheduler is at ADDRESS, e.g. "
+                              "tcp://farm:8786 (workers started with 'dask worker ADDRESS --nthreads 1' from the "
+                              "project's folder and environment; no shared file system needed)")
+
+
+def cluster_option_problem(options):
+    """Why --workers/--scheduler cannot work in this Python (None when they can, or are not asked for):
+    Blender's own Python may lack dask. Checked with the options, before any work is done."""
+    import importlib.util
+
+    chosen = "--workers" if options.workers else "--scheduler" if options.scheduler else None
+    missing = [name for name in ("dask", "distributed") if importlib.util.find_spec(name) is None]
+    if chosen is None or not missing:
+        return None
+    return (f"{chosen} needs the dask and distributed packages, which this Python ({sys.executable}) lacks "
+            f"({' and '.join(missing)}): install them (pip install dask distributed) or leave {chosen} out")
+
+
+def code_version():
+    """A hash of the add-on's Python files: workers from another checkout would compute other lights."""
+    digest = hashlib.sha256()
+    for parent, folders, names in os.walk(ADDON_FOLDER):
+        folders[:] = sorted(name for name in folders if name not in ("__pycache__", "wheels"))
+        for name in sorted(names):
+            if name.endswith(".py"):
+                path = os.path.join(parent, name)
+                digest.update(os.path.relpath(path, ADDON_FOLDER).replace(os.sep, "/").encode() + b"\0")
+                with open(path, "rb") as stream:
+                    digest.update(stream.read() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+@contextlib.contextmanager
+def connected(workers=None, scheduler=None):
+    """A Dask client: of a new local cluster of ``workers`` worker processes, one task at a time each,
+    or of the running scheduler at ``scheduler`` (with at least one worker). ClusterError otherwise."""
+    import dask
+    import distributed
+
+    logging.getLogger("distributed").setLevel(logging.ERROR)  # a refused connection is our one line, not a log
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(dask.config.set({"distributed.admin.large-graph-warning-threshold": "16GB"}))
+        if scheduler:
+            try:
+                client = stack.enter_context(distributed.Client(scheduler, set_as_default=False))
+            except Exception as error:  # OSError when unreachable, ValueError or TypeError for a bad address
+                raise ClusterError(f"cannot reach the Dask scheduler at {scheduler} ({error}); start it with "
+                                   "'dask scheduler' or check --scheduler") from None
+            try:
+                client.wait_for_workers(1, timeout=WORKER_WAIT_SECONDS)
+            except (TimeoutError, distributed.TimeoutError):
+                raise ClusterError(f"the Dask scheduler at {scheduler} has had no worker for "
+                                   f"{WORKER_WAIT_SECONDS} s; start some with 'dask worker {scheduler} "
+                                   "--nthreads 1' from the project's environment") from None
+        else:
+            cluster = stack.enter_context(distributed.LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                silence_logs=logging.ERROR))
+            client = stack.enter_context(distributed.Client(cluster, set_as_default=False))
+            client.wait_for_workers(workers)
+        yield client
+
+
+def identities(client, identify):
+    """``identify()`` run on every worker: {worker address: what it returned}."""
+    return client.run(identify)
+
+
+def require_one(found, name, client_value=None, fix=""):
+    """Refuse (ClusterError) workers that disagree on ``name`` (or disagree with this client's own
+    value); the agreed value otherwise. ``found`` is {worker address: identity dict}."""
+    values = {}
+    for address, identity in sorted(found.items()):
+        values.setdefault(identity[name], []).append(address)
+    if len(values) > 1:
+        shown = "; ".join(f"{value} on {', '.join(addresses)}" for value, addresses in values.items())
+        raise ClusterError(f"the workers run different {name} versions ({shown}); {fix}")
+    (value,) = values
+    if client_value is not None and value != client_value:
+        raise ClusterError(f"the workers run {name} {value} and this client {client_value}; {fix}")
+    return value
+
+
+def thread_shares(found):
+    """{host: threads for each worker there}: its cores shared among the workers it runs."""
+    workers, cores = {}, {}
+    for identity in found.values():
+        workers[identity["host"]] = workers.get(identity["host"], 0) + 1
+        cores[identity["host"]] = identity["cores"]
+    return {host: max(1, cores[host] // count) for host, count in workers.items()}
+
+
+def worker_basics():
+    """What every worker tells about itself: its host, cores and code version."""
+    return {"host": socket.gethostname(), "cores": os.cpu_count() or 1, "code": code_version()}
+
+
+def _held(data):
+    return data
+
+
+class Inputs:
+    """Input files for the cluster's tasks, each read once by the client and held by the scheduler as the
+    result of a task of its own: a task that needs it gets the bytes from a worker that has them (once per
+    worker), and when every worker that had them dies, the scheduler makes them again. A file is let go
+    when the last task that needs it is done."""
+
+    def __init__(self, client):
+        self.client = client
+        self.held = {}  # path: [future, sha256, users]
+
+    def use(self, path, sha256=None):
+        """(file name, sha256, future of its bytes) for one more task that reads ``path``."""
+        if path not in self.held:
+            with open(path, "rb") as stream:
+                data = stream.read()
+            digest = hashlib.sha256(data).hexdigest()
+            if sha256 is not None and digest != sha256:
+                raise OSError(f"{path} changed while this run was using it")
+            key = f"input-{os.path.basename(path)}-{digest[:12]}-{secrets.token_hex(4)}"
+            future = self.client.submit(_held, data, key=key, pure=False)
+            self.held[path] = [future, digest, 0]
+        held = self.held[path]
+        held[2] += 1
+        return os.path.basename(path), held[1], held[0]
+
+    def done(self, path):
+        held = self.held[path]
+        held[2] -= 1
+        if held[2] == 0:
+            del self.held[path]
+
+
+def local_copy(name, sha256, data):
+    """A file with ``data`` on this worker's host, named ``name``, written once per host (found again by
+    its content hash), so that programs that read files by path can read it."""
+    path = os.path.join(tempfile.gettempdir(), INPUT_CACHE, sha256, name)
+    if not (os.path.isfile(path) and os.path.getsize(path) == len(data)):
+        if hashlib.sha256(data).hexdigest() != sha256:
+            raise OSError(f"the bytes of {name} arrived damaged")
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        write_bytes_atomically(path, data)
+    return path
+
+
+def run_tasks(client, jobs, submit, finished):
+    """Submit ``submit(job)`` for each job, a few per worker ahead of the results, and call
+    ``finished(job, future)`` as each task ends, in the order they end."""
+    import distributed
+
+    pending = list(jobs)
+    pending.reverse()
+    running = distributed.as_completed(loop=client.loop)
+    jobs_of = {}
+
+    def top_up():
+        ahead = TASKS_PER_WORKER * max(1, len(client.scheduler_info()["workers"]))
+        while pending and running.count() < ahead:
+            job = pending.pop()
+            future = submit(job)
+            jobs_of[future.key] = job
+            running.add(future)
+
+    top_up()
+    for future in running:
+        finished(jobs_of.pop(future.key), future)
+        future.release()
+        top_up()
