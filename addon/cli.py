@@ -11,13 +11,16 @@ import math
 import os
 import sys
 import time
+from dataclasses import dataclass
+
+import numpy as np
 
 from .core.extract import METHODS, extract_lights
 from .core.irradiance import ProbeIrradiance, irradiance_error
 from .core.horizon import horizon_is_a_row
 from .core.light_formats import FORMATS, chosen_format, write_light_list
 from .core.light_list import light_list_document
-from .core.lights import SUN_ANGLE_RULES
+from .core.lights import SUN_ANGLE_RULES, LightSet
 from .core.overlay import overlay_png_pixels
 from .core.png import write_png
 from .core.probe import ProbeError, prepare_radiance
@@ -105,30 +108,36 @@ def build_parser():
     extract.add_argument("--format", choices=sorted(FORMATS),
                          help="write this format whatever the output's suffix")
     extract.add_argument("--overlay", metavar="PNG", help="also write the probe with every region and centroid drawn")
-    extract.add_argument("--method", choices=sorted(METHODS), default="median-cut",
-                         help="median-cut (Debevec 2006: equal-energy halves) or variance (Viriyothai & "
-                              "Debevec 2009: cuts that minimise the halves' energy-weighted spread; "
-                              "usually lower irradiance error); default median-cut")
     extract.add_argument("--weights", type=positive_number, nargs="+", metavar="W",
                          help="one positive weight per PROBE, as a Mix Shader's factors or Add Shader's "
                               "sum (default 1 each: the probes added)")
-    extract.add_argument("--rotation", type=finite_number, nargs=3, default=(0.0, 0.0, 0.0),
-                         metavar=("DEG_X", "DEG_Y", "DEG_Z"),
-                         help="a Mapping node's XYZ Euler rotation of the Environment Texture, in degrees "
+    add_extraction_options(extract)
+    add_extract_many(commands)
+    return parser
+
+
+def add_extraction_options(parser):
+    """How a probe is split into lights: the options extract and extract-many share."""
+    parser.add_argument("--method", choices=sorted(METHODS), default="median-cut",
+                        help="median-cut (Debevec 2006: equal-energy halves) or variance (Viriyothai & "
+                              "Debevec 2009: cuts that minimise the halves' energy-weighted spread; "
+                              "usually lower irradiance error); default median-cut")
+    parser.add_argument("--rotation", type=finite_number, nargs=3, default=(0.0, 0.0, 0.0),
+                        metavar=("DEG_X", "DEG_Y", "DEG_Z"),
+                        help="a Mapping node's XYZ Euler rotation of the Environment Texture, in degrees "
                               "(one rotation for all probes)")
-    extract.add_argument("--strength", type=positive_number, default=1.0,
-                         help="the world's Background strength, a positive number (default 1)")
-    extract.add_argument("--horizon-split", action="store_true",
-                         help="cut along the world's horizon first, so that no light stands for sky and ground at "
+    parser.add_argument("--strength", type=positive_number, default=1.0,
+                        help="the world's Background strength, a positive number (default 1)")
+    parser.add_argument("--horizon-split", action="store_true",
+                        help="cut along the world's horizon first, so that no light stands for sky and ground at "
                               "once (needs a --rotation about Z only; otherwise a warning and no split)")
-    extract.add_argument("--sun-angle", choices=SUN_ANGLE_RULES, default="region",
-                         help="each light's sun_angle (its angular diameter, for soft shadows): hard (0), region "
+    parser.add_argument("--sun-angle", choices=SUN_ANGLE_RULES, default="region",
+                        help="each light's sun_angle (its angular diameter, for soft shadows): hard (0), region "
                               "(the cone of its region's solid angle) or spread (the cone its energy is spread "
                               "over); default region")
-    extract.add_argument("--angle-scale", type=non_negative_number, default=1.0,
-                         help="factor on every sun_angle (default 1)")
-    extract.add_argument("--force-aspect", action="store_true", help="accept an image that is not 2:1")
-    return parser
+    parser.add_argument("--angle-scale", type=non_negative_number, default=1.0,
+                        help="factor on every sun_angle (default 1)")
+    parser.add_argument("--force-aspect", action="store_true", help="accept an image that is not 2:1")
 
 
 def run_extract(arguments):
@@ -144,36 +153,16 @@ def run_extract(arguments):
     for path in outputs.values():
         require_writable(path)
     output_format = chosen_format(arguments.output, arguments.format)
-    started = time.perf_counter()
-    sources = [MapSource(prepare_radiance(read_probe_pixels(path), arguments.force_aspect, name=path), weight,
-                         euler_xyz_matrix(arguments.rotation)) for path, weight in zip(probe_paths, weights)]
-    world = mix_world_maps(sources)
-    radiance = world.radiance
-    loaded = time.perf_counter()
-    horizon_split = arguments.horizon_split and horizon_is_a_row(world.lookup_matrix)
-    if arguments.horizon_split and not horizon_split:
-        print("warning: --rotation tilts the world's up axis, so its horizon is no row of the image: no horizon "
-              "split", file=sys.stderr)
-    light_set = extract_lights(radiance, arguments.count, method=arguments.method,
-                               rotation_euler_deg=arguments.rotation, lookup_matrix=world.lookup_matrix,
-                               strength_scale=arguments.strength * world.strength_scale, horizon_split=horizon_split)
-    extracted = time.perf_counter()
-    error = irradiance_error(ProbeIrradiance(radiance), light_set)
-    largest = next(k for k, source in enumerate(sources) if source.radiance.shape[:2] == radiance.shape[:2])
-    extra = {"irradiance_error": error}
-    if len(sources) > 1:
-        extra["sources"] = [{"path": os.path.abspath(path), "sha256": file_sha256(path), "weight": weight,
-                             "width": source.radiance.shape[1], "height": source.radiance.shape[0]}
-                            for path, weight, source in zip(probe_paths, weights, sources)]
-    document = light_list_document(light_set, os.path.abspath(probe_paths[largest]),
-                                   file_sha256(probe_paths[largest]), extra=extra, sun_angle_rule=arguments.sun_angle,
-                                   sun_angle_scale=arguments.angle_scale)
+    made = extract_document(probe_paths, weights, arguments)
+    if made.warning:
+        print(f"warning: {made.warning}", file=sys.stderr)
+    light_set, error = made.light_set, made.document["irradiance_error"]
     written = []
     try:
         if arguments.overlay:
-            write_png(arguments.overlay, overlay_png_pixels(radiance, light_set))
+            write_png(arguments.overlay, overlay_png_pixels(made.radiance, light_set))
             written.append(arguments.overlay)
-        write_light_list(arguments.output, document, output_format)
+        write_light_list(arguments.output, made.document, output_format)
     except BaseException:
         for path in written:
             os.unlink(path)
@@ -182,9 +171,52 @@ def run_extract(arguments):
     described = " + ".join(f"{weight:g} x {path}" for path, weight in zip(probe_paths, weights)) \
         if len(probe_paths) > 1 else probe_paths[0]
     print(f"{len(light_set.lights)} lights from {described} ({light_set.width}x{light_set.height}) by "
-          f"{light_set.method}: read {loaded - started:.2f} s, extract {extracted - loaded:.2f} s; total "
+          f"{light_set.method}: read {made.seconds['read']:.2f} s, extract {made.seconds['extract']:.2f} s; total "
           f"irradiance rgb ({total[0]:.4g}, {total[1]:.4g}, {total[2]:.4g}) W/m^2; irradiance error "
           f"rms {error['rms']:.2%}, max {error['max']:.2%} -> {arguments.output}")
+
+
+@dataclass
+class Extraction:
+    """What extract_document made: the light list, the light set and the radiance it split, timings, and a
+    warning to show (or None)."""
+    document: dict
+    light_set: LightSet
+    radiance: np.ndarray
+    seconds: dict  # read, extract, irradiance
+    warning: str = None
+
+
+def extract_document(probe_paths, weights, options, recorded=None):
+    """The light list of ``probe_paths`` (their weighted sum) under the extraction options
+    (add_extraction_options). ``recorded``: (path, sha256) the document gives each probe where the
+    files read are copies of them (a cluster worker's)."""
+    recorded = recorded or [(os.path.abspath(path), None) for path in probe_paths]
+    recorded = [(path, sha256 or file_sha256(read)) for (path, sha256), read in zip(recorded, probe_paths)]
+    started = time.perf_counter()
+    sources = [MapSource(prepare_radiance(read_probe_pixels(path), options.force_aspect, name=path), weight,
+                         euler_xyz_matrix(options.rotation)) for path, weight in zip(probe_paths, weights)]
+    world = mix_world_maps(sources)
+    radiance = world.radiance
+    loaded = time.perf_counter()
+    horizon_split = options.horizon_split and horizon_is_a_row(world.lookup_matrix)
+    warning = None
+    if options.horizon_split and not horizon_split:
+        warning = "--rotation tilts the world's up axis, so its horizon is no row of the image: no horizon split"
+    light_set = extract_lights(radiance, options.count, method=options.method,
+                               rotation_euler_deg=options.rotation, lookup_matrix=world.lookup_matrix,
+                               strength_scale=options.strength * world.strength_scale, horizon_split=horizon_split)
+    extracted = time.perf_counter()
+    extra = {"irradiance_error": irradiance_error(ProbeIrradiance(radiance), light_set)}
+    largest = next(k for k, source in enumerate(sources) if source.radiance.shape[:2] == radiance.shape[:2])
+    if len(sources) > 1:
+        extra["sources"] = [{"path": path, "sha256": sha256, "weight": weight,
+                             "width": source.radiance.shape[1], "height": source.radiance.shape[0]}
+                            for (path, sha256), weight, source in zip(recorded, weights, sources)]
+    document = light_list_document(light_set, *recorded[largest], extra=extra, sun_angle_rule=options.sun_angle,
+                                   sun_angle_scale=options.angle_scale)
+    seconds = {"read": loaded - started, "extract": extracted - loaded, "irradiance": time.perf_counter() - extracted}
+    return Extraction(document, light_set, radiance, seconds, warning)
 
 
 def require_separate_files(probe_paths, outputs):
@@ -218,11 +250,58 @@ def require_writable(path):
         raise ProbeError(f"{path}: folder {folder} is not writable")
 
 
+def add_extract_many(commands):
+    many = commands.add_parser(
+        "extract-many", help="a light list for every probe under a folder, resumably, on a Dask cluster if asked",
+        description="Split every .exr, .hdr and .pic probe under FOLDER into N lights and write each light list to "
+                    "DIR under the probe's relative path, with DIR/summary.csv and DIR/summary.json: each probe's "
+                    "irradiance error, total irradiance and time. Probes done before with the same file and "
+                    "settings are skipped; bad probes are listed and the rest go on (exit status 1 if any).",
+        epilog="Example: python -m addon extract-many ../shared/hdri -n 64 --out out/library --workers 2")
+    many.add_argument("folder", metavar="FOLDER", help="the folder to search (with its subfolders) for probes")
+    many.add_argument("-n", "--count", type=int, default=64,
+                      help="number of lights per probe, 1 to the probe's pixel count (default 64)")
+    many.add_argument("--out", required=True, metavar="DIR", help="the folder for the light lists and summaries")
+    many.add_argument("--format", choices=sorted(FORMATS), default="json",
+                      help="light-list JSON (default), USD (.usda, needs usd-core) or glTF (.gltf)")
+    many.add_argument("--overlay", action="store_true", help="also write each probe's regions as NAME-regions.png")
+    many.add_argument("--force", action="store_true", help="extract every probe again, whatever DIR holds")
+    add_extraction_options(many)
+    from .cluster import add_cluster_options
+
+    add_cluster_options(many, "probe", "probes")
+
+
 def main(argv=None):
     arguments = build_parser().parse_args(argv)
+    if arguments.command == "extract-many":
+        return main_extract_many(arguments)
     try:
         run_extract(arguments)
     except (ProbeError, OSError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
     return 0
+
+
+def main_extract_many(arguments):
+    """Bad options, folders or clusters: one line and exit 2, as argparse's own mistakes."""
+    from . import extract_many
+    from .cluster import ClusterError, cluster_option_problem
+
+    prog = "python -m addon extract-many"
+    try:
+        problem = cluster_option_problem(arguments) or format_problem(arguments.format)
+        if problem:
+            raise ClusterError(problem)
+        return extract_many.run(arguments)
+    except (ClusterError, extract_many.LibraryError) as error:
+        print(f"{prog}: error: {error}", file=sys.stderr)
+        return 2
+
+
+def format_problem(key):
+    from .core.light_formats import unavailable_reason
+
+    reason = unavailable_reason(key)
+    return f"--format {key}: {reason}" if reason else None

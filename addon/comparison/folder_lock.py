@@ -26,8 +26,9 @@ class FolderInUse(Exception):
 class FolderLock:
     """``with FolderLock(folder):`` holds the folder or raises FolderInUse at once."""
 
-    def __init__(self, folder):
+    def __init__(self, folder, what="comparison run"):
         self.path = os.path.join(folder, LOCK_NAME)
+        self.what = what  # how a refusal names the holder
         self.stream = None
 
     def __enter__(self):
@@ -35,8 +36,8 @@ class FolderLock:
             stream = os.fdopen(os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666), "r+", encoding="utf-8")
             if not _try_lock(stream):
                 stream.close()
-                raise FolderInUse(f"{os.path.dirname(self.path)} is in use by {_holder(self.path)}; wait for it "
-                                  "to finish or choose another --out")
+                raise FolderInUse(f"{os.path.dirname(self.path)} is in use by {_holder(self.path, self.what)}; wait "
+                                  "for it to finish or choose another --out")
             if _same_file(stream, self.path):
                 self.stream = stream
             else:  # the last holder removed the file between our open and our lock: take the new one
@@ -85,16 +86,17 @@ def _same_file(stream, path):
     return (on_disk.st_dev, on_disk.st_ino) == (held.st_dev, held.st_ino)
 
 
-def _holder(path):
-    """"process 123 on host, started 2026-01-02T03:04:05", or as much of it as the file says."""
+def _holder(path, what):
+    """"another comparison run (process 123 on host, started 2026-01-02T03:04:05)", or as much of it as the
+    file says."""
     try:
         with open(path, encoding="utf-8") as stream:
             holder = json.loads(stream.readline() or "{}")
     except (OSError, ValueError):
         holder = {}
     if not isinstance(holder, dict) or "pid" not in holder:
-        return "another comparison run"
-    return (f"another comparison run (process {holder['pid']} on {holder.get('host', 'an unknown host')}, "
+        return f"another {what}"
+    return (f"another {what} (process {holder['pid']} on {holder.get('host', 'an unknown host')}, "
             f"started {holder.get('started', 'at an unknown time')})")
 
 

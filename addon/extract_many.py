@@ -1,0 +1,289 @@
+"""``python -m addon extract-many FOLDER -n 64 --out DIR``: a light list for every probe of a library.
+
+Every ``.exr``, ``.hdr`` and ``.pic`` file under FOLDER is a probe. Its light list goes to DIR under
+the same relative path (``sky/noon.exr`` -> ``DIR/sky/noon.json``, with ``noon-regions.png`` for
+--overlay; two probes that differ only in their suffix keep it: ``noon-exr.json``). ``DIR/summary.json``
+is the ledger, rewritten whole after every probe, with ``DIR/summary.csv`` beside it: a probe whose
+entry has the same source hash and settings, and whose outputs are there, is skipped, so an
+interrupted run resumes and a second run does nothing. A probe that cannot be read as one is listed
+there and at the end, and the others go on (it is tried again only when the file or the settings
+change). With --workers or --scheduler every probe is a Dask task that gets the file's bytes from
+the cluster; the client alone writes DIR.
+"""
+
+import csv
+import io
+import json
+import os
+import sys
+import tempfile
+import time
+from types import SimpleNamespace
+
+from .core.color import luminance
+from .core.light_formats import FORMATS, write_light_list
+from .core.light_list import write_json_atomically
+from .core.output_file import write_bytes_atomically
+from .core.overlay import overlay_png_pixels
+from .core.png import png_bytes
+from .core.probe import ProbeError
+from .core.probe_file import file_sha256
+
+PROBE_SUFFIXES = (".exr", ".hdr", ".pic")
+SUMMARY_JSON, SUMMARY_CSV = "summary.json", "summary.csv"
+LEDGER_FORMAT = "median-cut-lights-library"
+EXTRACTION_SETTINGS = ("count", "method", "rotation", "strength", "horizon_split", "sun_angle", "angle_scale",
+                       "force_aspect")
+CSV_COLUMNS = ("probe", "status", "width", "height", "lights", "irradiance_error_rms", "irradiance_error_max",
+               "total_irradiance", "total_r", "total_g", "total_b", "seconds", "output", "overlay", "sha256", "error")
+
+
+class LibraryError(Exception):
+    """FOLDER or DIR cannot be used as asked; the message is the whole line shown (exit 2)."""
+
+
+def find_probes(folder):
+    """The probe files under ``folder``, as sorted relative paths with "/" between folders."""
+    found = []
+    for parent, folders, names in os.walk(folder):
+        folders.sort()
+        found += [os.path.relpath(os.path.join(parent, name), folder).replace(os.sep, "/") for name in names
+                  if name.lower().endswith(PROBE_SUFFIXES)]
+    return sorted(found)
+
+
+def output_stems(probes):
+    """{probe: its outputs' path in DIR without suffix}: the probe's relative path less its suffix, or with
+    the suffix kept ("noon-exr") where that would be another probe's too (ignoring case, as some file
+    systems do), or a summary file's."""
+    stems = {probe: os.path.splitext(probe)[0] for probe in probes}
+    taken = [stem.lower() for stem in stems.values()] + [os.path.splitext(SUMMARY_JSON)[0]]
+    return {probe: stem if taken.count(stem.lower()) == 1 else f"{stem}-{os.path.splitext(probe)[1][1:]}"
+            for probe, stem in stems.items()}
+
+
+def settings_of(arguments):
+    """What an output depends on besides its probe: a probe is made again when any of it changes."""
+    settings = {name: getattr(arguments, name) for name in EXTRACTION_SETTINGS}
+    settings["rotation"] = list(settings["rotation"])
+    settings.update(format=arguments.format, overlay=arguments.overlay)
+    return settings
+
+
+class Library:
+    """DIR/summary.json (the ledger) and DIR/summary.csv."""
+
+    def __init__(self, out, folder, settings):
+        self.out, self.folder, self.settings = out, folder, settings
+        self.path = os.path.join(out, SUMMARY_JSON)
+        self.entries = {}  # probe (relative path): entry
+
+    def load(self, force):
+        if force or not os.path.isfile(self.path):
+            return
+        try:
+            with open(self.path, encoding="utf-8") as stream:
+                previous = json.load(stream)
+        except (OSError, ValueError) as error:
+            raise LibraryError(f"cannot read {self.path} ({error}); pass --force to start afresh") from None
+        if not (isinstance(previous, dict) and previous.get("format") == LEDGER_FORMAT
+                and isinstance(previous.get("probes"), list)):
+            raise LibraryError(f"{self.path} is not a summary of extract-many; pass --force to replace it or "
+                               "choose another --out")
+        if previous.get("folder") != self.folder:
+            raise LibraryError(f"{self.out} holds the light lists of {previous.get('folder')}; choose another --out "
+                               "or pass --force")
+        self.entries = {entry["probe"]: entry for entry in previous["probes"]}
+
+    def done(self, probe, sha256):
+        """Whether ``probe``'s entry is of this file and these settings, with its outputs there; a bad probe
+        counts as done (reading it again would fail again)."""
+        entry = self.entries.get(probe)
+        if entry is None or entry["sha256"] != sha256 or entry["settings"] != self.settings:
+            return False
+        if entry["error"] is not None:
+            return entry["bad_probe"]
+        return all(os.path.isfile(os.path.join(self.out, entry[name])) for name in ("lights", "overlay")
+                   if entry[name])
+
+    def record(self, entry, probes):
+        """Keep ``entry`` and rewrite both summaries, listing the probes of ``probes`` in their order."""
+        self.entries[entry["probe"]] = entry
+        entries = [self.entries[probe] for probe in probes if probe in self.entries]
+        write_json_atomically(self.path, {"format": LEDGER_FORMAT, "version": 1, "folder": self.folder,
+                                          "settings": self.settings, "probes": entries})
+        table = io.StringIO()
+        writer = csv.writer(table, lineterminator="\n")
+        writer.writerow(CSV_COLUMNS)
+        writer.writerows(csv_row(entry) for entry in entries)
+        write_bytes_atomically(os.path.join(self.out, SUMMARY_CSV), table.getvalue().encode())
+
+
+def csv_row(entry):
+    failed = entry["error"] is not None
+    total = entry["total_rgb"] or [None] * 3
+    error = entry["irradiance_error"] or {}
+    status = "bad probe" if failed and entry["bad_probe"] else "failed" if failed else "done"
+    return [entry["probe"], status, entry["width"], entry["height"], entry["count"], error.get("rms"),
+            error.get("max"), entry["total_irradiance"], *total, entry["seconds"], entry["lights"], entry["overlay"],
+            entry["sha256"], entry["error"]]
+
+
+def extract_probe(read_path, recorded_path, sha256, settings):
+    """The light list of one probe (read from ``read_path``, recorded as ``recorded_path``) and its overlay
+    PNG's bytes; ProbeError when it is not a usable probe. Runs on a worker too."""
+    from .cli import extract_document
+
+    start = time.perf_counter()
+    options = SimpleNamespace(**{name: settings[name] for name in EXTRACTION_SETTINGS})
+    made = extract_document([read_path], [1.0], options, recorded=[(recorded_path, sha256)])
+    overlay = png_bytes(overlay_png_pixels(made.radiance, made.light_set)) if settings["overlay"] else None
+    return {"document": made.document, "overlay": overlay, "warning": made.warning,
+            "seconds": {**made.seconds, "total": time.perf_counter() - start}}
+
+
+def extract_task(name, sha256, data, recorded_path, settings):
+    """Runs on a worker: ``extract_probe`` on a temporary copy of the shipped bytes; a bad probe is a
+    result ({"failure": why}), not an exception, so that Dask does not try it again."""
+    suffix = os.path.splitext(name)[1]
+    handle, path = tempfile.mkstemp(prefix="median-cut-lights-probe-", suffix=suffix)
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+        try:
+            return extract_probe(path, recorded_path, sha256, settings)
+        except ProbeError as error:
+            return {"failure": str(error).replace(path, recorded_path)}
+    finally:
+        os.unlink(path)
+
+
+def new_entry(probe, path, sha256, settings):
+    return {"probe": probe, "path": path, "sha256": sha256, "settings": settings, "lights": None, "overlay": None,
+            "width": None, "height": None, "count": None, "irradiance_error": None, "total_rgb": None,
+            "total_irradiance": None, "seconds": None, "read_seconds": None, "extract_seconds": None,
+            "irradiance_seconds": None, "error": None, "bad_probe": False}
+
+
+def run(arguments, stream=sys.stderr):
+    """Extract every probe under FOLDER that is not done yet; 0 when every probe has its light list, else 1.
+    LibraryError for a FOLDER or DIR that cannot be used, ClusterError for a cluster that cannot."""
+    from .comparison.folder_lock import FolderInUse, FolderLock
+
+    folder, out = os.path.abspath(arguments.folder), os.path.abspath(arguments.out)
+    if not os.path.isdir(folder):
+        raise LibraryError(f"{arguments.folder}: no such folder")
+    try:
+        os.makedirs(out, exist_ok=True)
+        with FolderLock(out, "extract-many run"):
+            return run_in_locked_folder(arguments, folder, out, stream)
+    except FolderInUse as error:
+        raise LibraryError(str(error)) from None
+    except OSError as error:
+        raise LibraryError(f"--out: cannot write to {out} ({error.strerror or error})") from None
+
+
+def run_in_locked_folder(arguments, folder, out, stream):
+    settings = settings_of(arguments)
+    library = Library(out, folder, settings)
+    library.load(arguments.force)
+    probes = find_probes(folder)
+    if not probes:
+        print(f"no probes ({', '.join(PROBE_SUFFIXES)} files) under {folder}", file=stream)
+        return 1
+    stems = output_stems(probes)
+    hashes = {probe: file_sha256(os.path.join(folder, probe)) for probe in probes}
+    todo = [probe for probe in probes if arguments.force or not library.done(probe, hashes[probe])]
+    print(f"{len(todo)} of {len(probes)} probes to extract under {folder} ({len(probes) - len(todo)} done already "
+          f"in {library.path})", file=stream, flush=True)
+    suffix = FORMATS[arguments.format].suffixes[0]
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(todo), unit="probe", file=stream, dynamic_ncols=True, disable=not todo)
+
+    def finished(probe, result):
+        entry = new_entry(probe, os.path.join(folder, probe), hashes[probe], settings)
+        if "failure" in result:
+            entry.update(error=result["failure"], bad_probe=result.get("bad_probe", True))
+            remove_outputs(out, library.entries.get(probe))
+        else:
+            entry.update(store(out, stems[probe], suffix, arguments.format, result))
+            if result["warning"]:
+                bar.write(f"warning: {probe}: {result['warning']}", file=stream)
+        library.record(entry, probes)
+        bar.set_postfix_str(probe, refresh=False)
+        bar.update()
+
+    if arguments.workers or arguments.scheduler:
+        extract_on_cluster(todo, folder, hashes, settings, arguments, finished, stream)
+    else:
+        for probe in todo:
+            path = os.path.join(folder, probe)
+            try:
+                result = extract_probe(path, path, hashes[probe], settings)
+            except ProbeError as error:
+                result = {"failure": str(error)}
+            except Exception as error:  # one probe's trouble must not cost the others
+                result = {"failure": f"{type(error).__name__}: {error}", "bad_probe": False}
+            finished(probe, result)
+    bar.close()
+    entries = [library.entries[probe] for probe in probes]
+    bad = [entry for entry in entries if entry["error"]]
+    print(f"{len(entries) - len(bad)} of {len(probes)} probes have light lists in {out} (table: "
+          f"{os.path.join(out, SUMMARY_CSV)})", file=stream)
+    for entry in bad:
+        print(f"{'bad probe' if entry['bad_probe'] else 'failed'}: {entry['error']}", file=stream)
+    return 1 if bad else 0
+
+
+def store(out, stem, suffix, light_format, result):
+    """Write a probe's light list (and overlay) into DIR; the entry's fields that describe them."""
+    document = result["document"]
+    lights = stem + suffix
+    os.makedirs(os.path.dirname(os.path.join(out, lights)), exist_ok=True)
+    overlay = None
+    if result["overlay"] is not None:
+        overlay = stem + "-regions.png"
+        write_bytes_atomically(os.path.join(out, overlay), result["overlay"])
+    write_light_list(os.path.join(out, lights), document, light_format)
+    seconds = result["seconds"]
+    return {"lights": lights, "overlay": overlay, "width": document["source"]["width"],
+            "height": document["source"]["height"], "count": document["count"],
+            "irradiance_error": document["irradiance_error"], "total_rgb": document["total_rgb"],
+            "total_irradiance": float(luminance(document["total_rgb"])), "seconds": round(seconds["total"], 4),
+            "read_seconds": round(seconds["read"], 4), "extract_seconds": round(seconds["extract"], 4),
+            "irradiance_seconds": round(seconds["irradiance"], 4)}
+
+
+def remove_outputs(out, entry):
+    """Remove what an earlier run wrote for a probe that now fails: DIR lists no light list of another file."""
+    for name in ("lights", "overlay"):
+        if entry and entry.get(name) and os.path.isfile(os.path.join(out, entry[name])):
+            os.remove(os.path.join(out, entry[name]))
+
+
+def extract_on_cluster(todo, folder, hashes, settings, arguments, finished, stream):
+    """Each probe of ``todo`` one task on the cluster of --workers or --scheduler."""
+    from . import cluster
+
+    with cluster.connected(arguments.workers, arguments.scheduler) as client:
+        found = cluster.identities(client, cluster.worker_basics)
+        cluster.require_one(found, "code", cluster.code_version(),
+                            "start every worker and this client from one checkout")
+        print(f"on {len(found)} Dask worker(s) ({arguments.scheduler or 'a local cluster'})", file=stream, flush=True)
+        inputs = cluster.Inputs(client)
+
+        def submit(probe):
+            path = os.path.join(folder, probe)
+            name, sha256, data = inputs.use(path, hashes[probe])
+            return client.submit(extract_task, name, sha256, data, path, settings, pure=False)
+
+        def done(probe, future):
+            inputs.done(os.path.join(folder, probe))
+            if future.status == "finished":
+                finished(probe, future.result())
+            else:  # its workers died (KilledWorker), or the cluster went away: tried again next run
+                error = future.exception()
+                finished(probe, {"failure": f"{type(error).__name__}: {error}", "bad_probe": False})
+
+        cluster.run_tasks(client, todo, submit, done)
