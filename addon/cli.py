@@ -191,8 +191,6 @@ def extract_document(probe_paths, weights, options, recorded=None):
     """The light list of ``probe_paths`` (their weighted sum) under the extraction options
     (add_extraction_options). ``recorded``: (path, sha256) the document gives each probe where the
     files read are copies of them (a cluster worker's)."""
-    recorded = recorded or [(os.path.abspath(path), None) for path in probe_paths]
-    recorded = [(path, sha256 or file_sha256(read)) for (path, sha256), read in zip(recorded, probe_paths)]
     started = time.perf_counter()
     sources = [MapSource(prepare_radiance(read_probe_pixels(path), options.force_aspect, name=path), weight,
                          euler_xyz_matrix(options.rotation)) for path, weight in zip(probe_paths, weights)]
@@ -209,6 +207,8 @@ def extract_document(probe_paths, weights, options, recorded=None):
     extracted = time.perf_counter()
     extra = {"irradiance_error": irradiance_error(ProbeIrradiance(radiance), light_set)}
     largest = next(k for k, source in enumerate(sources) if source.radiance.shape[:2] == radiance.shape[:2])
+    recorded = recorded or [(os.path.abspath(path), None) for path in probe_paths]
+    recorded = [(path, sha256 or file_sha256(read)) for (path, sha256), read in zip(recorded, probe_paths)]
     if len(sources) > 1:
         extra["sources"] = [{"path": path, "sha256": sha256, "weight": weight,
                              "width": source.radiance.shape[1], "height": source.radiance.shape[0]}

@@ -107,18 +107,18 @@ def identities(client, identify):
     return client.run(identify)
 
 
-def require_one(found, name, client_value=None, fix=""):
-    """Refuse (ClusterError) workers that disagree on ``name`` (or disagree with this client's own
-    value); the agreed value otherwise. ``found`` is {worker address: identity dict}."""
+def require_one(found, name, what, client_value, fix):
+    """Refuse (ClusterError) workers that disagree on their identity's ``name`` (``what`` in the message)
+    or disagree with this client's own value; the agreed value otherwise. ``found``: {address: identity}."""
     values = {}
     for address, identity in sorted(found.items()):
         values.setdefault(identity[name], []).append(address)
     if len(values) > 1:
-        shown = "; ".join(f"{value} on {', '.join(addresses)}" for value, addresses in values.items())
-        raise ClusterError(f"the workers run different {name} versions ({shown}); {fix}")
+        shown = "; ".join(f"{value} on {', '.join(addresses)}" for value, addresses in sorted(values.items()))
+        raise ClusterError(f"the workers run different {what} versions ({shown}); {fix}")
     (value,) = values
-    if client_value is not None and value != client_value:
-        raise ClusterError(f"the workers run {name} {value} and this client {client_value}; {fix}")
+    if value != client_value:
+        raise ClusterError(f"the workers run {what} {value} and this client {client_value}; {fix}")
     return value
 
 

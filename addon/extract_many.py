@@ -11,6 +11,7 @@ change). With --workers or --scheduler every probe is a Dask task that gets the 
 the cluster; the client alone writes DIR.
 """
 
+import contextlib
 import csv
 import io
 import json
@@ -197,9 +198,6 @@ def run_in_locked_folder(arguments, folder, out, stream):
     print(f"{len(todo)} of {len(probes)} probes to extract under {folder} ({len(probes) - len(todo)} done already "
           f"in {library.path})", file=stream, flush=True)
     suffix = FORMATS[arguments.format].suffixes[0]
-    from tqdm import tqdm
-
-    bar = tqdm(total=len(todo), unit="probe", file=stream, dynamic_ncols=True, disable=not todo)
 
     def finished(probe, result):
         entry = new_entry(probe, os.path.join(folder, probe), hashes[probe], settings)
@@ -214,19 +212,18 @@ def run_in_locked_folder(arguments, folder, out, stream):
         bar.set_postfix_str(probe, refresh=False)
         bar.update()
 
-    if arguments.workers or arguments.scheduler:
-        extract_on_cluster(todo, folder, hashes, settings, arguments, finished, stream)
-    else:
-        for probe in todo:
-            path = os.path.join(folder, probe)
-            try:
-                result = extract_probe(path, path, hashes[probe], settings)
-            except ProbeError as error:
-                result = {"failure": str(error)}
-            except Exception as error:  # one probe's trouble must not cost the others
-                result = {"failure": f"{type(error).__name__}: {error}", "bad_probe": False}
-            finished(probe, result)
-    bar.close()
+    on_cluster = todo and (arguments.workers or arguments.scheduler)
+    with cluster_of(arguments, stream) if on_cluster else contextlib.nullcontext() as client:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), unit="probe", file=stream, dynamic_ncols=True, disable=not todo)
+        try:
+            if client is None:
+                extract_here(todo, folder, hashes, settings, finished)
+            else:
+                extract_on_cluster(client, todo, folder, hashes, settings, finished)
+        finally:
+            bar.close()
     entries = [library.entries[probe] for probe in probes]
     bad = [entry for entry in entries if entry["error"]]
     print(f"{len(entries) - len(bad)} of {len(probes)} probes have light lists in {out} (table: "
@@ -262,28 +259,49 @@ def remove_outputs(out, entry):
             os.remove(os.path.join(out, entry[name]))
 
 
-def extract_on_cluster(todo, folder, hashes, settings, arguments, finished, stream):
-    """Each probe of ``todo`` one task on the cluster of --workers or --scheduler."""
+def extract_here(todo, folder, hashes, settings, finished):
+    """Each probe of ``todo`` in turn, in this process."""
+    for probe in todo:
+        path = os.path.join(folder, probe)
+        try:
+            result = extract_probe(path, path, hashes[probe], settings)
+        except ProbeError as error:
+            result = {"failure": str(error)}
+        except Exception as error:  # one probe's trouble must not cost the others
+            result = {"failure": f"{type(error).__name__}: {error}", "bad_probe": False}
+        finished(probe, result)
+
+
+@contextlib.contextmanager
+def cluster_of(arguments, stream):
+    """The Dask client of --workers or --scheduler, its workers checked to run this client's code."""
     from . import cluster
 
     with cluster.connected(arguments.workers, arguments.scheduler) as client:
         found = cluster.identities(client, cluster.worker_basics)
-        cluster.require_one(found, "code", cluster.code_version(),
+        cluster.require_one(found, "code", "add-on code", cluster.code_version(),
                             "start every worker and this client from one checkout")
         print(f"on {len(found)} Dask worker(s) ({arguments.scheduler or 'a local cluster'})", file=stream, flush=True)
-        inputs = cluster.Inputs(client)
+        yield client
 
-        def submit(probe):
-            path = os.path.join(folder, probe)
-            name, sha256, data = inputs.use(path, hashes[probe])
-            return client.submit(extract_task, name, sha256, data, path, settings, pure=False)
 
-        def done(probe, future):
-            inputs.done(os.path.join(folder, probe))
-            if future.status == "finished":
-                finished(probe, future.result())
-            else:  # its workers died (KilledWorker), or the cluster went away: tried again next run
-                error = future.exception()
-                finished(probe, {"failure": f"{type(error).__name__}: {error}", "bad_probe": False})
+def extract_on_cluster(client, todo, folder, hashes, settings, finished):
+    """Each probe of ``todo`` one task on the cluster."""
+    from . import cluster
 
-        cluster.run_tasks(client, todo, submit, done)
+    inputs = cluster.Inputs(client)
+
+    def submit(probe):
+        path = os.path.join(folder, probe)
+        name, sha256, data = inputs.use(path, hashes[probe])
+        return client.submit(extract_task, name, sha256, data, path, settings, pure=False)
+
+    def done(probe, future):
+        inputs.done(os.path.join(folder, probe))
+        if future.status == "finished":
+            finished(probe, future.result())
+        else:  # its workers died (KilledWorker), or the cluster went away: tried again next run
+            error = future.exception()
+            finished(probe, {"failure": f"{type(error).__name__}: {error}", "bad_probe": False})
+
+    cluster.run_tasks(client, todo, submit, done)

@@ -12,8 +12,8 @@ recorded once. A failed render is recorded as in a sequential run.
 
 import dataclasses
 import functools
-import hashlib
 import os
+import secrets
 import socket
 import subprocess
 import sys
@@ -118,12 +118,12 @@ def render_on_cluster(todo, options, ledger, labels, progress, resolution, strea
     without bpy, which only their render processes load.)"""
     import bpy
 
-    from .runner import new_entry
+    from .runner import new_entry, output_stem
 
     with cluster.connected(options.workers, options.scheduler) as client:
         found = cluster.identities(client, worker_identity)
-        blender = cluster.require_one(found, "blender", bpy.app.version_string, SAME_ENVIRONMENT)
-        code = cluster.require_one(found, "code", cluster.code_version(), SAME_ENVIRONMENT)
+        blender = cluster.require_one(found, "blender", "Blender", bpy.app.version_string, SAME_ENVIRONMENT)
+        code = cluster.require_one(found, "code", "add-on code", cluster.code_version(), SAME_ENVIRONMENT)
         threads = cluster.thread_shares(found)
         ledger.settings.update(blender=blender, cluster={"scheduler": options.scheduler or "local",
                                                          "workers": len(found), "threads": threads})
@@ -142,7 +142,8 @@ def render_on_cluster(todo, options, ledger, labels, progress, resolution, strea
             job = {"variant": dataclasses.asdict(variant), "settings": {**settings, "label": labels[variant.probe]},
                    "scene": (scene_name, scene_sha256), "probe": (probe_name, probe_sha256), "threads": threads,
                    "expected": {"blender": blender, "code": code}}
-            key = "render-" + hashlib.sha1(repr((variant.key, time.time_ns())).encode()).hexdigest()[:16]
+            stem = os.path.basename(output_stem(variant, labels[variant.probe]))
+            key = f"render-{labels[variant.probe]}-{stem}-{secrets.token_hex(4)}"  # its name on a dashboard
             return client.submit(render_task, job, scene_data, probe_data, key=key, pure=False,
                                  retries=RENDER_RETRIES)
 
