@@ -258,8 +258,11 @@ def add_extract_many(commands):
                     "irradiance error, total irradiance and time. Probes done before with the same file and "
                     "settings are skipped; bad probes are listed and the rest go on (exit status 1 if any).",
         epilog="Example: python -m addon extract-many ../shared/hdri -n 64 --out out/library --workers 2")
+    from .cluster import add_cluster_options
+    from .comparison.options import positive_int
+
     many.add_argument("folder", metavar="FOLDER", help="the folder to search (with its subfolders) for probes")
-    many.add_argument("-n", "--count", type=int, default=64,
+    many.add_argument("-n", "--count", type=positive_int, default=64,
                       help="number of lights per probe, 1 to the probe's pixel count (default 64)")
     many.add_argument("--out", required=True, metavar="DIR", help="the folder for the light lists and summaries")
     many.add_argument("--format", choices=sorted(FORMATS), default="json",
@@ -267,8 +270,6 @@ def add_extract_many(commands):
     many.add_argument("--overlay", action="store_true", help="also write each probe's regions as NAME-regions.png")
     many.add_argument("--force", action="store_true", help="extract every probe again, whatever DIR holds")
     add_extraction_options(many)
-    from .cluster import add_cluster_options
-
     add_cluster_options(many, "probe", "probes")
 
 

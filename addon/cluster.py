@@ -103,8 +103,13 @@ def connected(workers=None, scheduler=None):
 
 
 def identities(client, identify):
-    """``identify()`` run on every worker: {worker address: what it returned}."""
-    return client.run(identify)
+    """``identify()`` run on every worker: {worker address: what it returned}. ClusterError when a worker
+    cannot run it (no bpy or no add-on there: started from another folder or environment)."""
+    try:
+        return client.run(identify)
+    except Exception as error:
+        raise ClusterError(f"a worker cannot work for this run ({type(error).__name__}: {error}); start the workers "
+                           "from the project's folder and environment (README, 'On a cluster')") from None
 
 
 def require_one(found, name, what, client_value, fix):
@@ -132,8 +137,12 @@ def thread_shares(found):
 
 
 def worker_basics():
-    """What every worker tells about itself: its host, cores and code version."""
-    return {"host": socket.gethostname(), "cores": os.cpu_count() or 1, "code": code_version()}
+    """What every worker tells about itself: its host, the cores it may use, and its code version."""
+    try:
+        cores = len(os.sched_getaffinity(0))  # as taskset or a batch system left them
+    except AttributeError:  # Windows, macOS
+        cores = os.cpu_count() or 1
+    return {"host": socket.gethostname(), "cores": cores, "code": code_version()}
 
 
 def _held(data):

@@ -216,6 +216,7 @@ def run_in_locked_folder(arguments, folder, out, stream):
     with cluster_of(arguments, stream) if on_cluster else contextlib.nullcontext() as client:
         from tqdm import tqdm
 
+        start = time.perf_counter()
         bar = tqdm(total=len(todo), unit="probe", file=stream, dynamic_ncols=True, disable=not todo)
         try:
             if client is None:
@@ -224,10 +225,11 @@ def run_in_locked_folder(arguments, folder, out, stream):
                 extract_on_cluster(client, todo, folder, hashes, settings, finished)
         finally:
             bar.close()
+        seconds = time.perf_counter() - start
     entries = [library.entries[probe] for probe in probes]
     bad = [entry for entry in entries if entry["error"]]
-    print(f"{len(entries) - len(bad)} of {len(probes)} probes have light lists in {out} (table: "
-          f"{os.path.join(out, SUMMARY_CSV)})", file=stream)
+    print(f"{len(entries) - len(bad)} of {len(probes)} probes have light lists in {out} ({len(todo)} extracted in "
+          f"{seconds:.1f} s; table: {os.path.join(out, SUMMARY_CSV)})", file=stream)
     for entry in bad:
         print(f"{'bad probe' if entry['bad_probe'] else 'failed'}: {entry['error']}", file=stream)
     return 1 if bad else 0

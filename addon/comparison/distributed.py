@@ -152,8 +152,12 @@ def render_on_cluster(todo, options, ledger, labels, progress, resolution, strea
             inputs.done(variant.probe)
             entry = new_entry(variant, resolution)
             if future.status == "finished":
+                start = time.perf_counter()
                 result = future.result()
+                fetched = time.perf_counter()
                 store(options.out, result)
+                result["cluster"].update(fetch_seconds=round(fetched - start, 3),
+                                         store_seconds=round(time.perf_counter() - fetched, 3))
                 entry.update(result["fields"], error=result["failure"], cluster=result["cluster"])
             else:  # the task itself failed: its workers died (KilledWorker), or the cluster went away
                 error = future.exception()

@@ -74,7 +74,7 @@ def test_workers_2_give_the_sequential_runs_exrs_bit_for_bit_and_its_entries(def
         assert exr_contents(workers_out / ours["exr"]) == exr_contents(sequential_out / theirs["exr"])
         if theirs["lights"]:
             assert (workers_out / ours["lights"]).read_bytes() == (sequential_out / theirs["lights"]).read_bytes()
-        assert ours["cluster"]["threads"] == max(1, os.cpu_count() // 2)
+        assert ours["cluster"]["threads"] == max(1, len(os.sched_getaffinity(0)) // 2)
         assert ours["cluster"]["task_seconds"] >= ours["render_seconds"] > 0
     assert [p["path"] for p in workers["probes"]] == [p["path"] for p in sequential["probes"]]
     lines = [line for line in result.stderr.splitlines() if re.match(r"\[\d+/18\] ", line)]
