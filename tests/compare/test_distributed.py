@@ -48,21 +48,27 @@ def tiny_probes(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def default_runs(tiny_probes, tmp_path_factory):
-    """The default comparison (counts, samples, reference) at 5 %, sequential and on --workers 2."""
+    """The default comparison (counts, samples, reference) at 5 %, sequential and on --workers 2, both at
+    once (each spends most of a render's time in Blender's single-threaded scene sync)."""
     arguments = ["--hdri", *tiny_probes, "--resolution-percent", 5, "--scene", SCENE]
-    runs = {}
+    started = {}
     for name, extra in (("sequential", []), ("workers", ["--workers", 2])):
         out = tmp_path_factory.mktemp(name)
-        result = run_compare(*arguments, "--out", out, *extra, timeout=600)
-        assert result.returncode == 1, result.stderr  # the grey probe's 256 lamps fail, in both
-        runs[name] = (out, result, load(out))
+        started[name] = out, subprocess.Popen([sys.executable, COMPARE, *map(str, arguments), "--out", str(out),
+                                               *map(str, extra)], cwd=REPO, stdout=subprocess.DEVNULL,
+                                              stderr=subprocess.PIPE, text=True)
+    runs = {}
+    for name, (out, process) in started.items():
+        stderr = process.communicate(timeout=600)[1]
+        assert process.returncode == 1, stderr  # the grey probe's 256 lamps fail, in both
+        runs[name] = (out, stderr, load(out))
     return runs
 
 
 def test_workers_2_give_the_sequential_runs_exrs_bit_for_bit_and_its_entries(default_runs):
     """Cycles' pixels do not depend on its thread count (1 per worker here, all cores sequentially); the
     files differ only in Blender's Date, render-time and File stamps."""
-    (sequential_out, _, sequential), (workers_out, result, workers) = default_runs["sequential"], default_runs["workers"]
+    (sequential_out, _, sequential), (workers_out, stderr, workers) = default_runs["sequential"], default_runs["workers"]
     assert len(sequential["renders"]) == len(workers["renders"]) == 18
     assert [identity(e) for e in workers["renders"]] == [identity(e) for e in sequential["renders"]]
     for ours, theirs in zip(workers["renders"], sequential["renders"]):
@@ -77,9 +83,9 @@ def test_workers_2_give_the_sequential_runs_exrs_bit_for_bit_and_its_entries(def
         assert ours["cluster"]["threads"] == max(1, len(os.sched_getaffinity(0)) // 2)
         assert ours["cluster"]["task_seconds"] >= ours["render_seconds"] > 0
     assert [p["path"] for p in workers["probes"]] == [p["path"] for p in sequential["probes"]]
-    lines = [line for line in result.stderr.splitlines() if re.match(r"\[\d+/18\] ", line)]
+    lines = [line for line in stderr.splitlines() if re.match(r"\[\d+/18\] ", line)]
     assert len(lines) == 18 and all("left)" in line for line in lines)
-    assert "on 2 Dask worker(s) (a local cluster) with Blender" in result.stderr
+    assert "on 2 Dask worker(s) (a local cluster) with Blender" in stderr
     import bpy
 
     assert workers["settings"]["blender"] == sequential["settings"]["blender"] == bpy.app.version_string
