@@ -16,6 +16,7 @@ import csv
 import io
 import json
 import os
+import socket
 import sys
 import tempfile
 import time
@@ -26,6 +27,7 @@ from .core.light_formats import FORMATS, write_light_list
 from .core.light_list import write_json_atomically
 from .core.output_file import write_bytes_atomically
 from .core.overlay import overlay_png_pixels
+from .core.parallel import limit_threads, thread_count
 from .core.png import png_bytes
 from .core.probe import ProbeError
 from .core.probe_file import file_sha256
@@ -143,9 +145,11 @@ def extract_probe(read_path, recorded_path, sha256, settings):
             "seconds": {**made.seconds, "total": time.perf_counter() - start}}
 
 
-def extract_task(name, sha256, data, recorded_path, settings):
-    """Runs on a worker: ``extract_probe`` on a temporary copy of the shipped bytes; a bad probe is a
-    result ({"failure": why}), not an exception, so that Dask does not try it again."""
+def extract_task(name, sha256, data, recorded_path, settings, threads):
+    """Runs on a worker: ``extract_probe`` on a temporary copy of the shipped bytes, on the worker's
+    share of its machine's cores (``threads``: {host: threads per worker}); a bad probe is a result
+    ({"failure": why}), not an exception, so that Dask does not try it again."""
+    limit_threads(threads.get(socket.gethostname(), thread_count()))
     suffix = os.path.splitext(name)[1]
     handle, path = tempfile.mkstemp(prefix="median-cut-lights-probe-", suffix=suffix)
     try:
@@ -292,11 +296,12 @@ def extract_on_cluster(client, todo, folder, hashes, settings, finished):
     from . import cluster
 
     inputs = cluster.Inputs(client)
+    threads = cluster.thread_shares(cluster.identities(client, cluster.worker_basics))
 
     def submit(probe):
         path = os.path.join(folder, probe)
         name, sha256, data = inputs.use(path, hashes[probe])
-        return client.submit(extract_task, name, sha256, data, path, settings, pure=False)
+        return client.submit(extract_task, name, sha256, data, path, settings, threads, pure=False)
 
     def done(probe, future):
         inputs.done(os.path.join(folder, probe))

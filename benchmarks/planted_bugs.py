@@ -19,14 +19,14 @@ REPO = Path(__file__).resolve().parent.parent
 
 BUGS = {
     "an off-by-one in a region's cumulative energy across its columns": (
-        "energy.py", "band = self.table[y1, x0:x1 + 1] - self.table[y0, x0:x1 + 1]",
-        "band = self.table[y1 - 1, x0:x1 + 1] - self.table[y0, x0:x1 + 1]"),
+        "energy.py", "block = self.energy[y0:y1, x0:x1]\n        if row_weights is None:",
+        "block = self.energy[y0:y1 - 1, x0:x1]\n        if row_weights is None:"),
     "an off-by-one in a region's cumulative energy down its rows": (
-        "energy.py", "band = self.table[y0:y1 + 1, x1] - self.table[y0:y1 + 1, x0]",
-        "band = self.table[y0:y1 + 1, x1 - 1] - self.table[y0:y1 + 1, x0]"),
-    "an off-by-one in the summed-area table's rectangle lookup": (
-        "energy.py", "return max(0.0, t[y1, x1] - t[y0, x1] - t[y1, x0] + t[y0, x0])",
-        "return max(0.0, t[y1, x1 - 1] - t[y0, x1 - 1] - t[y1, x0] + t[y0, x0])"),
+        "energy.py", "block = self.energy[y0:y1, x0:x1]\n        if column_weights is None:",
+        "block = self.energy[y0:y1, x0:x1 - 1]\n        if column_weights is None:"),
+    "an off-by-one in a rectangle's energy": (
+        "energy.py", "return float(self.column_profile(x0, y0, x1, y1).sum())",
+        "return float(self.column_profile(x0, y0, x1 - 1, y1).sum())"),
     "a variance cut that only tries the longest side": (
         "variance_cut.py", "            axes.reverse()\n",
         "            axes.reverse()\n        axes = axes[:1] if axes[0][1].size else axes[1:]\n"),
@@ -34,8 +34,8 @@ BUGS = {
         "irradiance.py", "error = (lights - probe) / mean if mean > 0.0",
         "error = (lights - probe) / np.maximum(probe, 1e-300) if mean > 0.0"),
     "a Y-rotation sign error": (
-        "sphere.py", "y_rot = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])",
-        "y_rot = np.array([[cy, 0, -sy], [0, 1, 0], [sy, 0, cy]])"),
+        "sphere.py", "return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])",
+        "return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])"),
 }
 
 

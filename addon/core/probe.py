@@ -4,7 +4,7 @@ import os
 
 import numpy as np
 
-from .parallel import WORKERS, bands, in_threads
+from .parallel import bands, in_threads, thread_count
 
 BAND_PIXELS = 1 << 16  # pixels validated per step: a band stays in cache for its few passes
 
@@ -85,7 +85,7 @@ def prepare_radiance(pixels, force_aspect=False, name="probe"):
             np.maximum(band, 0.0, out=band)
         return bad, total > 0.0 or band.max() > 0.0
 
-    results = in_threads(clean, bands(height, max(WORKERS, height * width // BAND_PIXELS)))
+    results = in_threads(clean, bands(height, max(thread_count(), height * width // BAND_PIXELS)))
     bad_count = sum(bad for bad, _ in results)
     if bad_count:
         raise ProbeError(f"{name}: {bad_count} pixel(s) are NaN or infinite")

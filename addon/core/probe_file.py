@@ -21,7 +21,7 @@ import sys
 
 import numpy as np
 
-from .parallel import WORKERS
+from .parallel import thread_count
 from .probe import ProbeError, allocate, out_of_memory
 
 EXR_MAGIC = b"\x76\x2f\x31\x01"
@@ -65,7 +65,7 @@ def read_exr(path):
     except ImportError:
         raise ProbeError(f"{path}: reading EXR needs the OpenEXR package (pip install OpenEXR)") from None
     if hasattr(OpenEXR, "set_global_thread_count"):  # not in the bindings of every OpenEXR 3.x
-        OpenEXR.set_global_thread_count(WORKERS)
+        OpenEXR.set_global_thread_count(thread_count())
     with native_output_silenced():
         try:
             exr = OpenEXR.InputFile(path)

@@ -1,9 +1,11 @@
 """Luminance (the product's one definition) and the splitting of work into bands of rows."""
 
+import threading
+
 import numpy as np
 
 from addon.core.color import luminance
-from addon.core.parallel import bands, in_threads
+from addon.core.parallel import bands, in_threads, limit_threads, thread_count
 
 
 def test_luminance_is_rec709_and_keeps_the_images_precision():
@@ -29,3 +31,18 @@ def test_bands_are_contiguous_nearly_equal_and_never_empty():
 def test_in_threads_keeps_the_order():
     assert in_threads(lambda x: x * x, range(7)) == [0, 1, 4, 9, 16, 25, 36]
     assert in_threads(str, [5]) == ["5"]
+
+
+def test_a_thread_limit_of_one_runs_everything_in_the_callers_thread():
+    """A cluster worker's share: limit_threads(1) keeps the work off any pool, and bands() follows it."""
+    before = thread_count()
+    try:
+        limit_threads(1)
+        assert thread_count() == 1 and bands(10) == [slice(0, 10)]
+        assert set(in_threads(lambda _: threading.get_ident(), range(6))) == {threading.get_ident()}
+        limit_threads(3)
+        assert thread_count() == 3 and len(bands(9)) == 3
+        limit_threads(0)
+        assert thread_count() == 1
+    finally:
+        limit_threads(before)

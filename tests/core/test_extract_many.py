@@ -60,7 +60,7 @@ def test_every_good_probe_is_done_the_corrupt_one_listed_and_a_rerun_does_nothin
     assert result.returncode == 1, result.stderr
     assert "5 of 5 probes to extract" in result.stderr and "on 2 Dask worker(s)" in result.stderr
     assert "4 of 5 probes have light lists" in result.stderr
-    assert f"bad probe: {library / 'outdoor' / 'broken.exr'}: cannot read EXR" in result.stderr
+    assert f"bad probe: {library / 'outdoor' / 'broken.exr'}: not a readable EXR file" in result.stderr
     table = rows(out)
     assert sorted(table) == sorted([*PROBES, "outdoor/broken.exr"])
     assert table["outdoor/broken.exr"]["status"] == "bad probe" and table["outdoor/broken.exr"]["output"] == ""
