@@ -38,14 +38,17 @@ def light_options():
             name="Angle Scale", default=1.0, min=0.0, soft_max=2.0,
             description="Multiplies each sun's angle (Region Size and Energy Spread shadows)"),
         "light_sampling": EnumProperty(
-            name="Cycles Light Sampling", default="LIGHT_TREE",
-            items=[("LIGHT_TREE", "Light Tree",
+            name="Cycles Light Sampling", default="AUTOMATIC",
+            items=[("AUTOMATIC", "Automatic",
+                    "Light Tree while the world still lights reflections, Uniform where the lamps do all the "
+                    "lighting: what measured best for each (README)"),
+                   ("LIGHT_TREE", "Light Tree",
                     "Cycles' light tree on (Blender's default): it weighs every sun and the world by power and "
-                    "orientation; measured up to 5x less noisy on probes with a few bright sources (README)"),
+                    "orientation, so a world that lights reflections gets its share of the light samples"),
                    ("UNIFORM", "Uniform",
-                    "Cycles' light tree off (restored by Clear): every sun is picked as often, which suits suns "
-                    "of equal energy on smooth skies and skips the tree's scan of all suns")],
-            description="How Cycles picks among the suns for each light sample"),
+                    "Cycles' light tree off: every light is picked as often, which suits suns of equal energy "
+                    "and skips the tree's scan of all suns (3 to 16 times less time per sample)")],
+            description="How Cycles picks among the lights for each light sample (restored by Clear)"),
         "hide_world_lighting": BoolProperty(
             name="Hide World Lighting", default=True,
             description="Keep the world visible to the camera but stop it lighting the scene, so that the "

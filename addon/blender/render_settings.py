@@ -47,6 +47,17 @@ def restore_render_settings(scene):
     return True
 
 
+def uses_light_tree(light_sampling, world_lights):
+    """Whether Cycles' light tree is on under the operator's ``light_sampling``. AUTOMATIC: on while
+    the world still lights something (reflections), off where the lamps do all the lighting.
+    Measured: without the world the tree costs 3-16 times the time per sample for 1.4 times less
+    noise; with it, the tree gives a world of a few bright sources its share of the light samples
+    (5 times less noise on Grace at N = 64)."""
+    if light_sampling == "AUTOMATIC":
+        return world_lights
+    return light_sampling == "LIGHT_TREE"
+
+
 def set_constellation_render_settings(scene, lamps, energies, cycles_light_tree):
     """Size EEVEE's shadow pool and resolution scale for ``lamps`` (suns carrying ``energies``) from
     the user's own settings, switch off the shadows of the suns beyond that budget, and set Cycles'

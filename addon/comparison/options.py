@@ -41,8 +41,8 @@ or with the bpy module:
 """
 
 EPILOG = """\
-The defaults (two probes, 18 renders at 300x166) take about 7 minutes on 2 CPU cores, most of
-it the two 1024-spp references. Progress lines go to stderr, Blender's own log to stdout.
+The defaults (two probes, 18 Cycles renders at 300x166) take about 6 minutes on 2 CPU cores,
+most of it the two 1024-spp references. Progress lines go to stderr, Blender's own log to stdout.
 
 Renders already in --out/results.json are reused, so an interrupted run resumes and running
 the same command again only rebuilds the metrics, pictures and page. Failed renders are
@@ -54,6 +54,14 @@ is a row of lamp renders of its own (about 3 minutes on 2 CPU cores):
   python addon/compare.py --counts 16 64 256 --shadow-softness HARD REGION --angle-scales 1 0.5 \\
       --samples 64 --world-samples 16 --reference-samples 2048 --resolution-percent 25 \\
       --out out/compare-shadows
+
+EEVEE beside Cycles, measured against the same Cycles references (EEVEE draws on the CPU
+through Mesa's llvmpipe where there is no GPU: EEVEE_MINUTES minutes on 2 CPU cores):
+  python addon/compare.py --engines CYCLES EEVEE --counts 16 64 --out out/compare-eevee
+
+Lamp placement apart from reflections (every material a grey Lambertian):
+  python addon/compare.py --materials diffuse --counts 16 64 --world-samples 4 16 64 \
+      --out out/compare-diffuse
 
 Full-quality run (600x333, about an hour on 2 CPU cores):
   python addon/compare.py --resolution-percent 100 --samples 64 --reference-samples 2048 \\

@@ -27,12 +27,15 @@ def test_create_and_clear_change_and_restore_every_render_setting_they_touch(emp
     # 64 suns: the user's 256 MB hold 1024 pages, but at 0.5 (the sharpest the pool is kept for) a sun
     # needs 30 (1920 pages); 512 MB hold 2048: the pool goes up to 512 and the user's 0.9 down to 0.5
     assert eevee_settings(empty_file) == {"pool": "512", "scale": 0.5, "sun_threshold": 0.0, "sun_shadow": False,
-                                          "light_tree": True}
+                                          "light_tree": False}  # Automatic: the lamps do all the lighting
     assert all(obj.data.use_shadow for obj in bpy.data.objects if obj.type == "LIGHT")
     # a re-run starts from the user's settings: 4 suns need 180 pages each at 0.9, and 720 fit the user's 1024
-    assert bpy.ops.world.median_cut_lights(count=4, keep_glossy=True, light_sampling="UNIFORM") == {"FINISHED"}
+    assert bpy.ops.world.median_cut_lights(count=4, keep_glossy=True) == {"FINISHED"}
     assert eevee_settings(empty_file) == {"pool": "256", "scale": 0.9, "sun_threshold": 0.0, "sun_shadow": False,
-                                          "light_tree": False}
+                                          "light_tree": True}  # Automatic: the world lights reflections
+    for keep_glossy, sampling, tree in ((True, "UNIFORM", False), (False, "LIGHT_TREE", True)):
+        assert bpy.ops.world.median_cut_lights(count=4, keep_glossy=keep_glossy, light_sampling=sampling) == {"FINISHED"}
+        assert empty_file.cycles.use_light_tree is tree
     assert bpy.ops.world.median_cut_lights_clear() == {"FINISHED"}
     assert (eevee_settings(empty_file), world_tree_snapshot(world)) == before
 

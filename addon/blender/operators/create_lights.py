@@ -15,7 +15,7 @@ from ...core.world_mix import MapSource, mix_world_maps
 from ..lamps import constellation_lamps, constellation_world, create_constellation
 from ..preview import show_region_preview
 from ..properties import CORE_METHODS, LIGHT_OPTION_NAMES, SUN_ANGLE_RULES, light_options
-from ..render_settings import set_constellation_render_settings
+from ..render_settings import set_constellation_render_settings, uses_light_tree
 from ..rig import build_rig, followable_hdri, remove_rotation_offset
 from ..world_probe import branches_note, find_world_probe, read_probe_pixels
 from ..world_visibility import hide_world_lighting, restore_world_lighting
@@ -30,7 +30,8 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
     spread over; both times angle_scale),
     hide_world_lighting (world stays visible to the camera only), keep_glossy (the world also
     lights glossy reflections and the lamps then light diffuse only), light_sampling ('UNIFORM':
-    Cycles' light tree off; 'LIGHT_TREE': on), preview (make the 'Median Cut Regions' image).
+    Cycles' light tree off; 'LIGHT_TREE': on; 'AUTOMATIC': on while the world lights
+    anything, off where the lamps do all the lighting), preview (make the 'Median Cut Regions' image).
     Re-running replaces the previous lamps; Clear restores every scene and world setting changed;
     on any error the scene is left as it was
     """
@@ -88,7 +89,9 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
                                           document, in_reflections=not world_in_reflections, world=probe.world)
         budget = set_constellation_render_settings(scene, constellation_lamps(collection),
                                                    [light.strength for light in light_set.lights],
-                                                   cycles_light_tree=self.light_sampling == "LIGHT_TREE")
+                                                   cycles_light_tree=uses_light_tree(
+                                                       self.light_sampling, world_lights=world_in_reflections
+                                                       or not self.hide_world_lighting))
         followed = followable_hdri(probe)
         if followed is not None:
             build_rig(scene, collection, probe.world, followed, light_set)
