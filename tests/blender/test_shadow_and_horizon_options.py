@@ -93,8 +93,9 @@ def render_world_and_lamps(scene, tmp_path, rgb, runs):
 def test_one_spread_sun_casts_the_soft_shadow_of_the_sky_it_stands_for(empty_file, tmp_path):
     """A dim sky with a bright patch 45 x 22 degrees wide, 35 degrees up, as one sun. The world casts
     the sphere's shadow with a wide penumbra; a hard sun makes it sharp, a region-size sun (the whole
-    sphere) all but removes it. In the world's penumbra (30-70 % of the lit ground) the mean
-    difference, relative to the lit ground, measured 13.4 % hard, 46 % region and 5.9 % spread (5.3)."""
+    sphere: Blender's widest sun, 180 degrees) washes it out. In the world's penumbra (30-70 % of the
+    lit ground) the mean difference, relative to the lit ground, measured 14.7 % hard, 8.6 % region
+    and 4.9 % spread (5.3; 46 % region before soft suns got their cone's mean cosine)."""
     rgb = np.full((64, 128, 3), 0.02, np.float32)
     rgb[12:20, 56:72] = 30.0
     renders = render_world_and_lamps(empty_file, tmp_path, rgb, {
@@ -104,7 +105,7 @@ def test_one_spread_sun_casts_the_soft_shadow_of_the_sky_it_stands_for(empty_fil
     assert penumbra.sum() > 50
     error = {name: np.abs(renders[name] - renders["world"])[penumbra].mean() / lit for name in ("HARD", "REGION",
                                                                                                  "SPREAD")}
-    assert error["SPREAD"] < 0.09 and error["SPREAD"] < 0.6 * error["HARD"] < error["REGION"], error
+    assert error["SPREAD"] < 0.09 and error["SPREAD"] < 0.6 * error["HARD"] and error["SPREAD"] < error["REGION"], error
 
 
 def test_a_horizon_split_keeps_sky_light_above_the_ground(empty_file, tmp_path):
