@@ -40,8 +40,8 @@ def light_options():
         "light_sampling": EnumProperty(
             name="Cycles Light Sampling", default="AUTOMATIC",
             items=[("AUTOMATIC", "Automatic",
-                    "Light Tree while the world still lights reflections, Uniform where the lamps do all the "
-                    "lighting: what measured best for each (README)"),
+                    "Light Tree while the world still lights reflections or most of the light comes from below "
+                    "the horizon, otherwise Uniform: what measured best for each (README)"),
                    ("LIGHT_TREE", "Light Tree",
                     "Cycles' light tree on (Blender's default): it weighs every sun and the world by power and "
                     "orientation, so a world that lights reflections gets its share of the light samples"),

@@ -10,13 +10,14 @@ the default one ("Shadow buffer full": most suns then lose their shadows). The p
 shadow resolution scale and which suns cast shadows follow core.eevee_shadows' budget.
 
 Cycles: the light tree (on by default) weighs every sun and the world by power and orientation;
-off, every light is picked as often. The tree is measured far less noisy where a probe has a few
-bright sources and the world also lights reflections (README, "Cycles' light sampling").
+off, every light is picked as often, and the time per sample no longer grows with the number of
+suns. Which pays is core.light_sampling's (README, "Cycles' light sampling").
 """
 
 import json
 
 from ..core.eevee_shadows import shadow_budget
+from ..core.light_sampling import light_tree_pays
 
 RECORD_KEY = "median_cut_lights_render_settings"  # on the scene: JSON {path: the user's value}
 
@@ -47,14 +48,11 @@ def restore_render_settings(scene):
     return True
 
 
-def uses_light_tree(light_sampling, world_lights):
-    """Whether Cycles' light tree is on under the operator's ``light_sampling``. AUTOMATIC: on while
-    the world still lights something (reflections), off where the lamps do all the lighting.
-    Measured: without the world the tree costs 3-16 times the time per sample for 1.4 times less
-    noise; with it, the tree gives a world of a few bright sources its share of the light samples
-    (5 times less noise on Grace at N = 64)."""
+def uses_light_tree(light_sampling, light_set, world_lights):
+    """Whether Cycles' light tree is on under the operator's ``light_sampling``; AUTOMATIC follows
+    core.light_sampling (``world_lights``: the world still lights reflections)."""
     if light_sampling == "AUTOMATIC":
-        return world_lights
+        return light_tree_pays(light_set, world_lights)
     return light_sampling == "LIGHT_TREE"
 
 

@@ -5,6 +5,8 @@ import bpy
 import numpy as np
 import pytest
 
+from tests.exr_files import write_exr
+
 from .render_scene import RESOLUTION, build_diffuse_scene, configure_cycles, configure_eevee, render_pixels
 from .worlds import environment_world, world_tree_snapshot
 
@@ -91,3 +93,16 @@ def test_an_eevee_lamp_render_agrees_with_cycles_on_a_diffuse_scene(empty_file, 
     assert eevee.mean() == pytest.approx(cycles.mean(), rel=0.04)
     relative = np.abs(eevee - cycles) / cycles.mean()
     assert np.median(relative) < 0.045 and np.percentile(relative, 95) < 0.1
+
+
+def test_automatic_light_sampling_keeps_the_light_tree_for_light_from_below(empty_file, tmp_path):
+    """A probe whose light is mostly under the horizon (as pbrt's Grace Cathedral in Blender's frame):
+    without the tree, ground facing up would spend most of its light samples on suns it cannot see."""
+    rgb = np.full((32, 64, 3), 0.1, np.float32)
+    rgb[20:28] = 5.0  # bright below the horizon (rows from the top)
+    environment_world(empty_file, write_exr(tmp_path / "below.exr", rgb))
+    empty_file.cycles.use_light_tree = False
+    assert bpy.ops.world.median_cut_lights(count=16) == {"FINISHED"}
+    assert empty_file.cycles.use_light_tree
+    assert bpy.ops.world.median_cut_lights_clear() == {"FINISHED"}
+    assert not empty_file.cycles.use_light_tree

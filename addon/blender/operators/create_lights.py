@@ -31,7 +31,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
     hide_world_lighting (world stays visible to the camera only), keep_glossy (the world also
     lights glossy reflections and the lamps then light diffuse only), light_sampling ('UNIFORM':
     Cycles' light tree off; 'LIGHT_TREE': on; 'AUTOMATIC': on while the world lights
-    anything, off where the lamps do all the lighting), preview (make the 'Median Cut Regions' image).
+    anything or most of the light comes from below the horizon, core.light_sampling), preview (make the 'Median Cut Regions' image).
     Re-running replaces the previous lamps; Clear restores every scene and world setting changed;
     on any error the scene is left as it was
     """
@@ -90,7 +90,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         budget = set_constellation_render_settings(scene, constellation_lamps(collection),
                                                    [light.strength for light in light_set.lights],
                                                    cycles_light_tree=uses_light_tree(
-                                                       self.light_sampling, world_lights=world_in_reflections
+                                                       self.light_sampling, light_set, world_lights=world_in_reflections
                                                        or not self.hide_world_lighting))
         followed = followable_hdri(probe)
         if followed is not None:

@@ -1,0 +1,34 @@
+"""When Cycles' light tree is kept on: a world that lights reflections, or most light from below the horizon."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from addon.core.light_sampling import below_horizon_share, light_tree_pays
+from addon.core.lights import Light, LightSet
+
+
+def light_set(lights):
+    """LightSet of (z of the direction, strength) pairs."""
+    return LightSet(lights=[Light(direction=(float(np.sqrt(1.0 - z * z)), 0.0, z), rgb=(s, s, s), strength=s,
+                                  color=(1.0, 1.0, 1.0), solid_angle=0.1, angle=0.1, region=(0, 0, 1, 1),
+                                  centroid_px=(0.5, 0.5), spread_angle=0.0) for z, s in lights],
+                    width=2, height=1, method="median-cut", strength_scale=1.0, rotation_euler_deg=(0, 0, 0))
+
+
+def test_the_share_below_the_horizon_weighs_each_sun_by_its_strength():
+    sky_and_ground = light_set([(0.9, 3.0), (0.1, 1.0), (-0.2, 2.0), (-1.0, 2.0)])
+    assert below_horizon_share(sky_and_ground) == pytest.approx(4.0 / 8.0)
+    assert below_horizon_share(light_set([(0.5, 0.0), (-0.5, 0.0)])) == 0.0  # a black constellation
+    assert not light_tree_pays(light_set([(0.7, 5.0), (-0.3, 1.0)]), world_lights=False)  # a sky: 1/6 below
+    assert light_tree_pays(light_set([(0.7, 1.0), (-0.3, 5.0)]), world_lights=False)  # Grace's kind: 5/6 below
+    assert light_tree_pays(light_set([(0.7, 5.0), (-0.3, 1.0)]), world_lights=True)  # the world needs its picks
+
+
+@given(st.lists(st.tuples(st.floats(-1.0, 1.0), st.floats(0.01, 100.0)), min_size=1, max_size=20))
+def test_mirroring_the_sky_swaps_the_shares(lights):
+    mirrored = light_set([(-z, s) for z, s in lights])
+    on_the_horizon = sum(s for z, s in lights if z == 0.0) / sum(s for _, s in lights)
+    assert below_horizon_share(light_set(lights)) + below_horizon_share(mirrored) == pytest.approx(
+        1.0 - on_the_horizon, abs=1e-12)
