@@ -47,7 +47,8 @@ def light_options():
                     "orientation, so a world that lights reflections gets its share of the light samples"),
                    ("UNIFORM", "Uniform",
                     "Cycles' light tree off: every light is picked as often, which suits suns of equal energy "
-                    "and skips the tree's scan of all suns (3 to 16 times less time per sample)")],
+                    "and skips the tree's scan of all suns (measured 2 to 27 times less time per sample for "
+                    "16 to 256 suns)")],
             description="How Cycles picks among the lights for each light sample (restored by Clear)"),
         "hide_world_lighting": BoolProperty(
             name="Hide World Lighting", default=True,
@@ -56,9 +57,9 @@ def light_options():
         "keep_glossy": BoolProperty(
             name="World in Reflections", default=False,
             description="Glossy reflections keep seeing the world HDRI and the lamps light diffuse surfaces "
-                        "only, so mirrors and clear coats stay exact. Cycles only: EEVEE lights diffuse and "
-                        "glossy surfaces from one capture of the world, so there this also brings back its "
-                        "diffuse light"),
+                        "only, so mirrors and clear coats are not black (Cycles, and EEVEE from Blender 5). "
+                        "EEVEE in Blender 4.2 lights diffuse and glossy surfaces from one capture of the "
+                        "world, so there this also brings back the world's diffuse light"),
         "preview": BoolProperty(
             name="Region Preview", default=False,
             description="Also make the image 'Median Cut Regions' (the probe with every region and light "

@@ -56,7 +56,7 @@ is a row of lamp renders of its own (about 3 minutes on 2 CPU cores):
       --out out/compare-shadows
 
 EEVEE beside Cycles, measured against the same Cycles references (EEVEE draws on the CPU
-through Mesa's llvmpipe where there is no GPU: EEVEE_MINUTES minutes on 2 CPU cores):
+through Mesa's llvmpipe where there is no GPU: about 15 minutes on 2 CPU cores):
   python addon/compare.py --engines CYCLES EEVEE --counts 16 64 --out out/compare-eevee
 
 Lamp placement apart from reflections (every material a grey Lambertian):

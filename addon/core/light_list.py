@@ -32,7 +32,8 @@ def light_list_document(light_set, source_path, source_sha256, extra=None, sun_a
         "horizon_split": light_set.horizon_split,
         "sun_angle_rule": {"rule": sun_angle_rule, "scale": sun_angle_scale},
         "total_rgb": list(light_set.total_rgb),
-        "lights": [_light_entry(light, sun_angle(light, sun_angle_rule, sun_angle_scale)) for light in light_set.lights],
+        "lights": [_light_entry(light, sun_angle(light, sun_angle_rule, sun_angle_scale))
+                   for light in light_set.lights],
     }
     document.update(extra or {})
     return document

@@ -36,7 +36,8 @@ def test_create_and_clear_change_and_restore_every_render_setting_they_touch(emp
     assert eevee_settings(empty_file) == {"pool": "256", "scale": 0.9, "sun_threshold": 0.0, "sun_shadow": False,
                                           "light_tree": True}  # Automatic: the world lights reflections
     for keep_glossy, sampling, tree in ((True, "UNIFORM", False), (False, "LIGHT_TREE", True)):
-        assert bpy.ops.world.median_cut_lights(count=4, keep_glossy=keep_glossy, light_sampling=sampling) == {"FINISHED"}
+        result = bpy.ops.world.median_cut_lights(count=4, keep_glossy=keep_glossy, light_sampling=sampling)
+        assert result == {"FINISHED"}
         assert empty_file.cycles.use_light_tree is tree
     assert bpy.ops.world.median_cut_lights_clear() == {"FINISHED"}
     assert (eevee_settings(empty_file), world_tree_snapshot(world)) == before

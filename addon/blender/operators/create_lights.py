@@ -30,8 +30,9 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
     spread over; both times angle_scale),
     hide_world_lighting (world stays visible to the camera only), keep_glossy (the world also
     lights glossy reflections and the lamps then light diffuse only), light_sampling ('UNIFORM':
-    Cycles' light tree off; 'LIGHT_TREE': on; 'AUTOMATIC': on while the world lights
-    anything or most of the light comes from below the horizon, core.light_sampling), preview (make the 'Median Cut Regions' image).
+    Cycles' light tree off; 'LIGHT_TREE': on; 'AUTOMATIC': on while the world lights anything
+    or most of the light comes from below the horizon, core.light_sampling), preview (make the
+    'Median Cut Regions' image).
     Re-running replaces the previous lamps; Clear restores every scene and world setting changed;
     on any error the scene is left as it was
     """
