@@ -19,31 +19,49 @@ import json
 from ..core.eevee_shadows import shadow_budget
 from ..core.light_sampling import light_tree_pays
 
-RECORD_KEY = "median_cut_lights_render_settings"  # on the scene: JSON {path: the user's value}
+RECORD_KEY = "median_cut_lights_render_settings"  # on the scene: JSON {path: the user's value, None if unset}
 
 
 def apply_render_settings(scene, values):
     """Set every ``{path: value}`` on ``scene``, recording the user's values first."""
     restore_render_settings(scene)
-    record = {}
-    for path, value in values.items():
-        owner, name = owner_of(scene, path)
-        if owner is None:
-            continue
-        record[path] = _plain(getattr(owner, name))
-        setattr(owner, name, value)
+    record = set_recorded(scene, values)
     if record:
         scene[RECORD_KEY] = json.dumps(record)
+
+
+def set_recorded(root, values):
+    """Set each dotted path of ``values`` under ``root`` (a scene, a world) that this Blender has;
+    returns {path: its value before, or None where it had never been set}, for restore_recorded.
+    Cycles' settings are ID properties in Blender 4.2, stored only once set: one that had never
+    been set is unset again on restoring, so that nothing is left behind."""
+    record = {}
+    for path, value in values.items():
+        owner, name = owner_of(root, path)
+        if owner is None:
+            continue
+        record[path] = _plain(getattr(owner, name)) if owner.is_property_set(name) else None
+        setattr(owner, name, value)
+    return record
+
+
+def restore_recorded(root, record):
+    """Put back what set_recorded changed under ``root``, from its record."""
+    for path, value in record.items():
+        owner, name = owner_of(root, path)
+        if owner is None:
+            continue
+        if value is None:
+            owner.property_unset(name)
+        else:
+            setattr(owner, name, value)
 
 
 def restore_render_settings(scene):
     """Put back what apply_render_settings changed; returns whether there was a record."""
     if scene is None or RECORD_KEY not in scene:
         return False
-    for path, value in json.loads(scene[RECORD_KEY]).items():
-        owner, name = owner_of(scene, path)
-        if owner is not None:
-            setattr(owner, name, value)
+    restore_recorded(scene, json.loads(scene[RECORD_KEY]))
     del scene[RECORD_KEY]
     return True
 
@@ -69,11 +87,6 @@ def set_constellation_render_settings(scene, lamps, energies, cycles_light_tree)
     for lamp, shadowed in zip(lamps, budget.shadowed):
         lamp.data.use_shadow = shadowed
     return budget
-
-
-def recorded_render_settings(scene):
-    """{path: the user's value} of the settings the constellation changed, or {}."""
-    return json.loads(scene[RECORD_KEY]) if RECORD_KEY in scene else {}
 
 
 def owner_of(root, path):

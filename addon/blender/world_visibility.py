@@ -26,7 +26,7 @@ restoring puts back exactly the user's world.
 
 import json
 
-from .render_settings import owner_of
+from .render_settings import restore_recorded, set_recorded
 
 RECORD_KEY = "median_cut_lights_world"  # on the world: JSON of what hide_world_lighting changed
 NODE_PREFIX = "Median Cut Lights"
@@ -41,11 +41,7 @@ def hide_world_lighting(world, keep_glossy=False):
     outputs = {node.name: node for node in (tree.get_output_node("CYCLES"), tree.get_output_node("EEVEE")) if node}
     record = {"nodes": [], "links": [], "settings": {}}
     settings = {**HIDDEN_WORLD_SETTINGS, **(REFLECTING_WORLD_SETTINGS if keep_glossy else {})}
-    for path, value in settings.items():
-        owner, name = owner_of(world, path)
-        if owner is not None:
-            record["settings"][path] = getattr(owner, name)
-            setattr(owner, name, value)
+    record["settings"] = set_recorded(world, settings)
     for index, output in enumerate(outputs.values()):
         surface = output.inputs["Surface"]
         original = surface.links[0].from_socket if surface.is_linked else None
@@ -76,10 +72,7 @@ def restore_world_lighting(world):
     if world is None or RECORD_KEY not in world:
         return False
     record = json.loads(world[RECORD_KEY])
-    for path, value in record.get("settings", {}).items():
-        owner, name = owner_of(world, path)
-        if owner is not None:
-            setattr(owner, name, value)
+    restore_recorded(world, record.get("settings", {}))
     tree = world.node_tree
     for name in record["nodes"]:
         node = tree.nodes.get(name)
