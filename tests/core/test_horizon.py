@@ -45,6 +45,32 @@ def test_lights_are_shared_in_proportion_to_energy(count, energies, capacities, 
     assert share_counts(count, energies, np.array(capacities)) == expected
 
 
+@given(st.integers(2, 60), st.floats(0.0, 1e3), st.floats(0.0, 1e3), st.integers(1, 40), st.integers(1, 40))
+def test_two_sides_get_the_feasible_count_nearest_their_energys_share(count, sky, ground, sky_pixels, ground_pixels):
+    """Brute force over every split (a, count - a) with at least one light and at most one a pixel on
+    each side: the sky's count is the feasible one nearest count x its share of the energy (an even
+    share for a black probe), the larger on a tie (the first side takes an equal remainder)."""
+    if count > sky_pixels + ground_pixels:
+        with pytest.raises(ProbeError, match=f"^{count} lights do not fit in {sky_pixels + ground_pixels} pixels$"):
+            share_counts(count, (sky, ground), np.array([sky_pixels, ground_pixels]))
+        return
+    ideal = count * (sky / (sky + ground) if sky + ground > 0 else 0.5)
+    feasible = [a for a in range(1, count) if a <= sky_pixels and count - a <= ground_pixels]
+    best = min(feasible, key=lambda a: (abs(a - ideal), -a))
+    assert share_counts(count, (sky, ground), np.array([sky_pixels, ground_pixels])) == [best, count - best]
+
+
+def test_the_minimum_of_one_light_is_taken_from_the_largest_excess():
+    """Three sides, 3 lights, energies 0.01, 0.01 and 10: ideal 0.003, 0.003 and 2.994 lights; floors
+    0, 0, 2 raised to one each make 4, and the one light too many comes off the only side with more
+    than one (2 against 2.994), leaving one each. With 4 lights: ideal 0.004, 0.004, 3.992, floors
+    raised to 1, 1, 3, which is 5: the third gives one back."""
+    assert share_counts(3, (0.01, 0.01, 10.0), np.array([9, 9, 9])) == [1, 1, 1]
+    assert share_counts(4, (0.01, 0.01, 10.0), np.array([9, 9, 9])) == [1, 1, 2]
+    with pytest.raises(ProbeError, match="^a horizon split needs at least 3 lights, got 2$"):
+        share_counts(2, (1.0, 1.0, 1.0), np.array([9, 9, 9]))
+
+
 def straddles(region, height):
     return region[1] < height // 2 < region[3]
 

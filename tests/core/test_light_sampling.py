@@ -24,6 +24,7 @@ def test_the_share_below_the_horizon_weighs_each_sun_by_its_strength():
     assert not light_tree_pays(light_set([(0.7, 5.0), (-0.3, 1.0)]), world_lights=False)  # a sky: 1/6 below
     assert light_tree_pays(light_set([(0.7, 1.0), (-0.3, 5.0)]), world_lights=False)  # Grace's kind: 5/6 below
     assert light_tree_pays(light_set([(0.7, 5.0), (-0.3, 1.0)]), world_lights=True)  # the world needs its picks
+    assert not light_tree_pays(light_set([(0.5, 1.0), (-0.5, 1.0)]), world_lights=False)  # half: more is needed
 
 
 @given(st.lists(st.tuples(st.floats(-1.0, 1.0), st.floats(0.01, 100.0)), min_size=1, max_size=20))
