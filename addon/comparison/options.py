@@ -60,7 +60,7 @@ through Mesa's llvmpipe where there is no GPU: about 15 minutes on 2 CPU cores):
   python addon/compare.py --engines CYCLES EEVEE --counts 16 64 --out out/compare-eevee
 
 Lamp placement apart from reflections (every material a grey Lambertian):
-  python addon/compare.py --materials diffuse --counts 16 64 --world-samples 4 16 64 \
+  python addon/compare.py --materials diffuse --counts 16 64 --world-samples 4 16 64 \\
       --out out/compare-diffuse
 
 Full-quality run (600x333, about an hour on 2 CPU cores):
