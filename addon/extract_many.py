@@ -14,7 +14,6 @@ the cluster; the client alone writes DIR.
 import contextlib
 import csv
 import io
-import json
 import os
 import socket
 import sys
@@ -24,7 +23,7 @@ from types import SimpleNamespace
 
 from .core.color import luminance
 from .core.light_formats import FORMATS, write_light_list
-from .core.light_list import write_json_atomically
+from .core.light_list import read_earlier_json, write_json_atomically
 from .core.output_file import write_bytes_atomically
 from .core.overlay import overlay_png_pixels
 from .core.parallel import limit_threads, thread_count
@@ -85,10 +84,9 @@ class Library:
         if force or not os.path.isfile(self.path):
             return
         try:
-            with open(self.path, encoding="utf-8") as stream:
-                previous = json.load(stream)
-        except (OSError, ValueError) as error:
-            raise LibraryError(f"cannot read {self.path} ({error}); pass --force to start afresh") from None
+            previous = read_earlier_json(self.path)
+        except ValueError as error:
+            raise LibraryError(str(error)) from None
         if not (isinstance(previous, dict) and previous.get("format") == LEDGER_FORMAT
                 and isinstance(previous.get("probes"), list)):
             raise LibraryError(f"{self.path} is not a summary of extract-many; pass --force to replace it or "

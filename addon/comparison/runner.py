@@ -7,7 +7,6 @@ agree with the current reference.
 """
 
 import hashlib
-import json
 import os
 import platform
 import re
@@ -19,7 +18,7 @@ from typing import Optional
 import bpy
 import numpy as np
 
-from ..core.light_list import light_set_from_document, read_light_list, write_json_atomically
+from ..core.light_list import light_set_from_document, read_earlier_json, read_light_list, write_json_atomically
 from ..core.overlay import overlay_png_pixels
 from ..core.png import write_png
 from ..core.probe import ProbeError, prepare_radiance
@@ -152,10 +151,9 @@ class Ledger:
         if force or not os.path.isfile(self.path):
             return
         try:
-            with open(self.path, encoding="utf-8") as stream:
-                previous = json.load(stream)
-        except (OSError, ValueError) as error:
-            raise OutFolderError(f"cannot read {self.path} ({error}); pass --force to start afresh") from None
+            previous = read_earlier_json(self.path)
+        except ValueError as error:
+            raise OutFolderError(str(error)) from None
         if not is_results_document(previous):
             raise OutFolderError(f"{self.path} is not a results.json of this tool; pass --force to replace it "
                                  "or choose another --out")

@@ -48,6 +48,16 @@ def _light_entry(light, angle):
             "sun_strength": sun_strength(light.strength, angle),
             "region": list(light.region), "centroid_px": list(light.centroid_px)}
 
+def read_earlier_json(path):
+    """The JSON document (any JSON value, null included) an earlier run left at ``path``, a ledger
+    it resumes from; ValueError, its message the whole line, where the file cannot be read."""
+    try:
+        with open(path, encoding="utf-8") as stream:
+            return json.load(stream)
+    except (OSError, ValueError) as error:
+        raise ValueError(f"cannot read {path} ({error}); pass --force to start afresh") from None
+
+
 def write_json_atomically(path, document):
     """Write ``document`` to ``path`` all or nothing (see output_file). NaN and infinity are
     refused (ValueError): they are not JSON, and no reader could use them."""
