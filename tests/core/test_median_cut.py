@@ -26,9 +26,18 @@ def probes(draw):
     return radiance, count
 
 
-def halves(energy_map, region):
-    """The two halves split_at_median cuts ``region`` into (without the profiles they keep)."""
-    return tuple(half for half, _ in split_at_median(energy_map, region))
+class CodeSplits:
+    """The code's own cut of each region as median_cut_regions makes it: split_at_median given the
+    cumulative energy the region inherited from its parent's cut. A replay that follows these
+    takes the code's side of every rounding-level tie; the oracle still judges each cut."""
+
+    def __init__(self, energy_map):
+        self.energy_map, self.inherited = energy_map, {}
+
+    def __call__(self, region):
+        split = split_at_median(self.energy_map, region, self.inherited.pop(region, None))
+        self.inherited.update(split)
+        return tuple(half for half, _ in split)
 
 
 FIXED_SHAPES = [(1, 2), (1, 7), (5, 1), (8, 3), (2, 4), (3, 6), (4, 8), (5, 9), (6, 12), (7, 14), (8, 16)]
@@ -58,7 +67,7 @@ def assert_extraction_matches_the_oracles(radiance, count):
     # float32 energies: 1e-6 relative, and a few float32 subnormal steps for the darkest pixels
     np.testing.assert_allclose(energy_map.energy, oracles.pixel_energy(radiance), rtol=1e-6, atol=1e-44)
     regions = median_cut_regions(energy_map, count)
-    oracles.assert_median_cut(energy_map.energy, regions, count, lambda region: halves(energy_map, region))
+    oracles.assert_median_cut(energy_map.energy, regions, count, CodeSplits(energy_map))
     total = float(energy_map.energy.sum(dtype=np.float64))
     for region in regions:
         assert energy_map.region_energy(*region) == pytest.approx(
@@ -77,11 +86,6 @@ def test_fixed_probes_match_the_brute_force_median_cut(height, width, pattern):
             assert_extraction_matches_the_oracles(radiance, count)
 
 
-# Derandomised: random runs found rare probes where two regions' cuts tie at rounding level and the
-# code (which reuses a parent's profile for a half cut the same way) and split_at_median (a fresh
-# profile, which the replay follows) decide them differently; the replay then loses step. Until the
-# replay follows the code's own decisions, CI runs the fixed sequence of examples.
-@settings(derandomize=True, database=None)
 @given(probes())
 def test_hypothesis_probes_match_the_brute_force_median_cut(case):
     radiance, count = case
@@ -118,7 +122,7 @@ def test_real_probes(shared_probe, name, count):
     assert np.allclose(light_set.total_rgb, exact_total(radiance), rtol=1e-9)
     energy_map = EnergyMap(radiance)
     oracles.assert_median_cut(energy_map.energy, [light.region for light in light_set.lights], count,
-                              lambda region: halves(energy_map, region))
+                              CodeSplits(energy_map))
 
 
 @given(st.integers(2, 16), st.data())
