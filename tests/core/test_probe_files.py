@@ -5,6 +5,7 @@ import numpy as np
 import OpenEXR
 import pytest
 
+from addon.core import probe
 from addon.core.probe import ProbeError, prepare_radiance
 from addon.core.probe_file import file_sha256, read_probe_pixels
 
@@ -77,6 +78,53 @@ def test_flat_radiance_file_decodes_like_blender(tmp_path):
     write_flat_rgbe(tmp_path / "b.hdr", rgbe, orientation=b"+Y")  # stored bottom row first
     assert np.array_equal(read_probe_pixels(tmp_path / "b.hdr"), pixels[::-1])
 
+
+
+def test_pixel_bytes_that_spell_a_header_line_are_read_as_pixels(tmp_path):
+    """The header ends at its first blank line: pixel bytes that happen to read as a blank line and
+    a FORMAT line are pixels, decoded as m 2^(e - 136) (a flat file: 4 pixels are too few for
+    run-length rows, and no byte is 1, so no pixel is an old-style repeat)."""
+    rgbe = np.frombuffer(b"\n\nFORMAT=bad\n\n\n\n", np.uint8).reshape(1, 4, 4)
+    path = tmp_path / "spelled.hdr"
+    write_flat_rgbe(path, rgbe)
+    mantissas, exponents = rgbe[0, :, :3].astype(np.float64), rgbe[0, :, 3].astype(np.float64)
+    expected = mantissas * 2.0 ** (exponents - 136.0)[:, None]
+    np.testing.assert_array_equal(read_probe_pixels(path)[0], expected.astype(np.float32))
+
+
+def test_transposed_radiance_resolution_lines_are_refused(tmp_path):
+    path = tmp_path / "columns.hdr"
+    path.write_bytes(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n+X 4 -Y 2\n" + bytes(32))  # stored column by column
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(path)
+    assert str(error.value) == f"{path}: unsupported Radiance resolution line (only ±Y H ±X W)"
+
+
+def test_missing_openimageio_is_explained(tmp_path, monkeypatch):
+    path = tmp_path / "a.hdr"
+    write_flat_rgbe(path, np.full((2, 4, 4), 128, np.uint8))
+    monkeypatch.setitem(sys.modules, "OpenImageIO", None)  # as where the package is not installed
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(path)
+    assert str(error.value) == f"{path}: reading .hdr needs the OpenImageIO package (pip install OpenImageIO)"
+
+
+@pytest.mark.parametrize("kind", ["image", "EXR"])
+def test_a_declared_size_beyond_free_memory_is_refused_before_reading(tmp_path, monkeypatch, kind):
+    """A 4 x 2 RGB float32 image needs 4 * 2 * 3 * 4 = 96 bytes: refused with one byte less free,
+    read with exactly that much."""
+    path = tmp_path / ("a.hdr" if kind == "image" else "a.exr")
+    if kind == "image":
+        write_flat_rgbe(path, np.full((2, 4, 4), (128, 128, 128, 129), np.uint8))  # 128 * 2^(129 - 136) = 1
+    else:
+        write_exr(path, {"RGB": np.ones((2, 4, 3), np.float32)})
+    monkeypatch.setattr(probe, "free_memory_bytes", lambda: 95)
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(path)
+    assert str(error.value) == (f"{path}: a 4x2 {kind} needs 0.00 GiB of memory, more than is free; "
+                                "use a smaller image or free memory")
+    monkeypatch.setattr(probe, "free_memory_bytes", lambda: 96)
+    assert (read_probe_pixels(path) == 1.0).all()
 
 @pytest.mark.parametrize("name", ["probulator/grace.hdr", "debevec_latlong/stpeters_probe_latlong.hdr"])
 def test_run_length_radiance_file_matches_blenders_loader(shared_probe, name):
