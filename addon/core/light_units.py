@@ -54,8 +54,10 @@ def angle_degrees(angle):
 
 
 def quaternion_z_to(direction):
-    """Unit quaternion (w, x, y, z) of the shortest rotation taking +Z to the unit ``direction``."""
-    x, y, z = np.asarray(direction, np.float64) / np.linalg.norm(direction)
+    """Unit quaternion (w, x, y, z) of the shortest rotation taking +Z to ``direction`` (normalised
+    first, in double precision whatever its dtype)."""
+    direction = np.asarray(direction, np.float64)
+    x, y, z = direction / np.linalg.norm(direction)
     # w = 1 + Z.d, axis Z x d: half the angle, once normalised; near -Z, 1 + z is taken as
     # (x^2 + y^2) / (1 - z), which keeps the digits 1 + z would cancel away
     w = 1.0 + z if z >= 0.0 else (x * x + y * y) / (1.0 - z)

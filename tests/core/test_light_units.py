@@ -61,3 +61,41 @@ def test_gltf_axes_are_blenders_turned_y_up_without_a_mirror():
 
 def test_angle_degrees_is_the_full_diameter():
     assert np.isclose(angle_degrees(np.pi / 2), 90.0) and angle_degrees(0.0) == 0.0
+
+
+def test_single_precision_inputs_are_computed_in_double():
+    """float32 arrays are taken at their exact values and worked on in float64: a float32
+    luminance, colour or normalisation would be off by about 1e-8."""
+    rgb32 = np.array([0.1, 0.7, 0.3], np.float32)
+    rgb = rgb32.astype(np.float64)  # the same numbers, exactly
+    luminance = 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
+    intensity, color = usd_intensity_color(rgb32)
+    assert np.isclose(intensity, luminance, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(color, rgb / luminance, rtol=1e-15, atol=0)
+    lux, color = gltf_intensity_color(rgb32)
+    assert lux == 683.0 * rgb[1]
+    np.testing.assert_allclose(color, rgb / rgb[1], rtol=1e-15, atol=0)
+    direction32 = np.array([0.3, -0.5, 0.7], np.float32)
+    unit = direction32.astype(np.float64) / np.sqrt(np.sum(direction32.astype(np.float64) ** 2))
+    np.testing.assert_allclose(rotate(quaternion_z_to(direction32), (0, 0, 1)), unit, rtol=0, atol=1e-15)
+
+
+def test_quaternion_normalises_a_direction_of_any_length():
+    for direction, unit in [((0.0, 3.0, 4.0), (0.0, 0.6, 0.8)), ((-6.0, 0.0, -8.0), (-0.6, 0.0, -0.8)),
+                            ((0.0, 0.0, 0.25), (0.0, 0.0, 1.0)), ((1e-3, 0.0, 0.0), (1.0, 0.0, 0.0))]:
+        quaternion = quaternion_z_to(direction)
+        assert np.isclose(np.linalg.norm(quaternion), 1.0, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(rotate(quaternion, (0, 0, 1)), unit, rtol=0, atol=1e-15)
+
+
+def test_quaternion_keeps_the_small_tilt_of_directions_near_the_poles():
+    """Within 1e-4 of +Z or -Z the light's sideways component is tiny; the rotation must keep it to
+    its last digits (rotating +Z gives 2 w (q_y, -q_x) there, which loses nothing), not to the
+    1e-16 of the component along Z. 1 + z near -Z, or (x² + y²) / (1 - z) near +Z, would lose them."""
+    for direction in [(3e-10, -4e-10, -1.0), (1e-5, 2e-5, -1.0), (-2e-7, 0.0, -1.0),
+                      (3e-5, -4e-5, 1.0), (1.2e-4, 7e-5, 1.0 - 1e-8), (0.0, 1e-9, 1.0)]:
+        unit = np.array(direction) / np.sqrt(np.sum(np.square(direction)))
+        rotated = rotate(quaternion_z_to(direction), (0, 0, 1))
+        for axis in (0, 1):
+            assert np.isclose(rotated[axis], unit[axis], rtol=1e-12, atol=0), (direction, rotated, unit)
+        assert np.isclose(rotated[2], unit[2], rtol=0, atol=1e-15)
