@@ -43,7 +43,11 @@ def format_of_suffix(path):
 
 def chosen_format(path, key=None):
     """The format to write ``path`` in: ``key`` if given, else the suffix's, else JSON. Raises
-    ProbeError (one line) for an unknown key or a format that cannot be written here."""
+    ProbeError (one line) for an unknown key, a format that cannot be written here, or a .usdz
+    name (a zip package of a stage and its files, which no writer here makes: text in it would
+    not open)."""
+    if os.path.splitext(os.fspath(path))[1].lower() == ".usdz":
+        raise ProbeError(f"{os.fspath(path)}: USDZ packages are not written; name the file .usda, .usdc or .usd")
     key = key or format_of_suffix(path) or DEFAULT_FORMAT
     if key not in FORMATS:
         raise ProbeError(f"unknown light-list format {key!r} (choose from {', '.join(FORMATS)})")

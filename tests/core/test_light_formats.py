@@ -177,6 +177,16 @@ def test_unknown_and_unavailable_formats_are_refused_in_one_line(monkeypatch, tm
     assert chosen_format("lights.gltf") == "gltf"
 
 
+@pytest.mark.parametrize("key", [None, "usd", "json"])
+def test_a_usdz_name_is_refused_whatever_the_format(tmp_path, document, key):
+    """A .usdz is a zip package: neither usda text nor JSON under that name would open in a USD tool."""
+    path = tmp_path / "lights.USDZ"
+    with pytest.raises(ProbeError) as error:
+        write_light_list(path, document, key)
+    assert str(error.value) == f"{path}: USDZ packages are not written; name the file .usda, .usdc or .usd"
+    assert os.listdir(tmp_path) == []
+
+
 @pytest.mark.parametrize("path, key, expected", [
     ("lights.json", "usd", "lights.usda"), ("lights.usdc", "usd", "lights.usdc"), ("lights", "gltf", "lights.gltf"),
     ("lights.glb", "json", "lights.json"), ("lights.v2", "usd", "lights.v2.usda"), ("dir/x.GLB", "gltf", "dir/x.GLB"),
