@@ -109,7 +109,7 @@ def resample(radiance, lookup_matrix, width, height, interpolation="Linear"):
     sampled = np.concatenate(in_threads(sample_rows, range(0, height, rows_per_chunk))).astype(np.float32)
     wanted = energy(world_radiance(radiance, lookup_matrix))
     got = energy(sampled)
-    scale = np.divide(wanted, got, out=np.ones(3), where=got > 0.0)
+    scale = wanted / np.where(got > 0.0, got, np.inf)  # a channel that sampled nothing stays black
     return sampled * scale.astype(np.float32)
 
 
@@ -118,7 +118,7 @@ def sample_lat_long(radiance, directions, interpolation="Linear"):
     interpolated as Cycles' Environment Texture does with ``interpolation``."""
     _check_interpolation(interpolation)
     height, width = radiance.shape[:2]
-    x, y, z = np.moveaxis(np.asarray(directions, np.float64), -1, 0)
+    x, y, z = np.asarray(directions, np.float64).T
     u = 0.5 - np.arctan2(y, x) / (2.0 * np.pi)
     v = 0.5 + np.arctan2(z, np.hypot(x, y)) / np.pi  # asin of the normalised z, from the bottom row
     columns, column_weights = _taps(u * width, width, interpolation)
@@ -134,7 +134,7 @@ def sample_lat_long(radiance, directions, interpolation="Linear"):
 def energy(radiance):
     """Per-channel sum of L * dw over a lat-long map, float64."""
     height, width = radiance.shape[:2]
-    return np.einsum("i,ijc->c", row_solid_angles(height, width), radiance, dtype=np.float64)
+    return np.einsum("i,ijc->c", row_solid_angles(height, width), radiance)  # the solid angles are float64
 
 
 def _taps(coordinate, size, interpolation):

@@ -7,9 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from addon.core import world_mix
 from addon.core.probe import ProbeError
 from addon.core.sphere import euler_xyz_matrix
-from addon.core.world_mix import INTERPOLATIONS, MapSource, mix_world_maps, sample_lat_long
+from addon.core.world_mix import INTERPOLATIONS, MapSource, mix_world_maps, resample, sample_lat_long
 
 from .invariants import exact_total
 
@@ -81,6 +82,90 @@ def test_sampling_matches_cycles_texel_lookup(interpolation):
     got = sample_lat_long(image, directions, interpolation)
     expected = np.array([cycles_texel_lookup(image, d, interpolation) for d in directions])
     np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("interpolation", [None, *INTERPOLATIONS])
+def test_directions_of_any_float_type_are_looked_up_in_float64(interpolation):
+    # float32 directions, converted exactly, then the lookup in float64: far closer than float32's 6e-8
+    image = random_image(9, 5, 12)
+    directions = np.random.default_rng(10).normal(size=(100, 3)).astype(np.float32)
+    got = (sample_lat_long(image, directions) if interpolation is None  # the default is Linear
+           else sample_lat_long(image, directions, interpolation))
+    expected = np.array([cycles_texel_lookup(image, d.astype(np.float64), interpolation or "Linear")
+                         for d in directions])
+    assert got.dtype == np.float64
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+
+
+def brute_force_resample(radiance, lookup_matrix, width, height, interpolation):
+    """Each pixel of the width x height grid: the mean of 2 x 2 lookups at the centres of the
+    quarters of its footprint, the two rows of samples weighted by their sin(theta) (solid angle),
+    then every channel scaled to the map's own sum L * dw (a rotation: the world sees all of it)."""
+    result = np.zeros((height, width, 3))
+    for i in range(height):
+        thetas = [math.pi * (i + (s + 0.5) / 2) / height for s in range(2)]
+        row_weights = [math.sin(theta) / sum(math.sin(t) for t in thetas) for theta in thetas]
+        for j in range(width):
+            for theta, row_weight in zip(thetas, row_weights):
+                for t in range(2):
+                    phi = math.pi - 2 * math.pi * (j + (t + 0.5) / 2) / width
+                    direction = np.array([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi),
+                                          math.cos(theta)])
+                    result[i, j] += row_weight / 2 * cycles_texel_lookup(radiance, lookup_matrix @ direction,
+                                                                         interpolation)
+    wanted, got = exact_total(radiance), exact_total(result)
+    return result * np.where(got > 0.0, wanted / np.where(got > 0.0, got, 1.0), 1.0)
+
+
+@pytest.mark.parametrize("chunk_pixels", [1, world_mix.CHUNK_PIXELS])
+@pytest.mark.parametrize("interpolation", [None, *INTERPOLATIONS])
+def test_resampling_matches_a_brute_force_footprint_mean(monkeypatch, interpolation, chunk_pixels):
+    monkeypatch.setattr(world_mix, "CHUNK_PIXELS", chunk_pixels)  # 1: a row at a time, the rows in many chunks
+    image = random_image(11, 5, 12)
+    lookup = euler_xyz_matrix((23.0, 41.0, 7.0))
+    got = (resample(image, lookup, 10, 6) if interpolation is None  # the default is Linear
+           else resample(image, lookup, 10, 6, interpolation))
+    assert got.shape == (6, 10, 3) and got.dtype == np.float32
+    expected = brute_force_resample(image, lookup, 10, 6, interpolation or "Linear")
+    np.testing.assert_allclose(got, expected, rtol=2e-6, atol=1e-6)
+
+
+def test_resampling_gathers_at_most_a_chunk_of_samples_at_a_time(monkeypatch):
+    gathered = []
+
+    def recording_sample_lat_long(radiance, directions, interpolation="Linear"):
+        gathered.append(len(directions))
+        return sample_lat_long(radiance, directions, interpolation)
+
+    monkeypatch.setattr(world_mix, "sample_lat_long", recording_sample_lat_long)
+    image = random_image(12, 4)
+    for chunk_pixels, per_gather in [(1, 10 * 4), (3 * 10 * 4, 3 * 10 * 4), (10 ** 6, 7 * 10 * 4)]:
+        # 10 columns x 2 x 2 samples a row: less than a row still takes one row, else whole rows up to the bound
+        monkeypatch.setattr(world_mix, "CHUNK_PIXELS", chunk_pixels)
+        gathered.clear()
+        resample(image, np.eye(3), 10, 7)
+        assert max(gathered) == per_gather and sum(gathered) == 7 * 10 * 4
+
+
+def test_resampling_keeps_each_channels_energy_and_a_black_channel_black():
+    # Dim light (sum L * dw below 1 in every channel), nothing at all in green: resampling onto
+    # another grid moves some light, which the per-channel scale gives back; green has none to scale.
+    image = random_image(13, 6) * np.float32([0.01, 0.0, 0.003])
+    got = resample(image, euler_xyz_matrix((30.0, 60.0, 10.0)), 20, 10, "Closest")
+    assert np.all(np.isfinite(got)) and not got[:, :, 1].any()
+    total = exact_total(got)
+    assert total[0] < 1.0 and total[2] < 1.0
+    np.testing.assert_allclose(total, exact_total(image), rtol=1e-6)
+
+
+def test_resampling_radiance_near_the_float32_limit_stays_finite():
+    # 3e38 of radiance everywhere (just under float32's 3.4e38): the 2 x 2 mean must not pass the limit.
+    # Uniform, it stays uniform, at the level that keeps the 4 x 8 map's sum L * dw on 6 x 12 pixels.
+    image = np.full((4, 8, 3), 3e38, np.float32)
+    got = resample(image, euler_xyz_matrix((0.0, 0.0, 45.0)), 12, 6)
+    level = 3e38 * exact_total(np.ones((4, 8, 1)))[0] / exact_total(np.ones((6, 12, 1)))[0]
+    assert level < np.finfo(np.float32).max
+    np.testing.assert_allclose(got, level, rtol=1e-5)
 
 
 def test_one_map_is_passed_through_untouched():
