@@ -67,7 +67,8 @@ def _existing_stat(target):
 
 
 def _create_temporary(folder, suffix):
-    """A new empty file in ``folder`` made as ``open()`` makes one, and the mode it got."""
+    """A new empty file ``.tmp-<12 random hex digits><suffix>`` in ``folder`` made as ``open()``
+    makes one, and the mode it got; FileExistsError once 100 such names were all in use."""
     for _ in range(100):
         temporary = os.path.join(folder, f".tmp-{secrets.token_hex(6)}{suffix}")
         try:
