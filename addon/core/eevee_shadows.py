@@ -13,7 +13,8 @@ available)" count on the course scene (16 suns at 300x166 and 60x33; the same wi
 the camera looking at the horizon and a 1 km clip), with a 30 % margin for other views. A
 constellation gets the highest resolution scale at which all its suns fit in the pool; where
 none fits the default pool, the pool is raised to MAX_POOL_MB; where even the lowest scale does
-not fit that, only the brightest suns that fit cast shadows (the others carry the least light).
+not fit that, only the brightest suns that fit cast shadows (the others carry the least light;
+of equally bright suns, the earlier ones).
 """
 
 from dataclasses import dataclass

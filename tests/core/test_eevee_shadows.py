@@ -56,3 +56,47 @@ def test_the_budget_never_overflows_and_never_takes_from_the_user(energies, pool
     lit = [e for e, on in zip(energies, budget.shadowed) if on]
     dark = [e for e, on in zip(energies, budget.shadowed) if not on]
     assert not lit or not dark or min(lit) >= max(dark)  # shadows go to the brightest suns
+
+
+def test_a_scale_above_one_is_taken_as_one():
+    # Blender's shadow resolution scale stops at 1.0, where the measurements stop too
+    budget = shadow_budget([1.0] * 4, 512, 1.5)
+    assert (budget.pool_mb, budget.resolution_scale) == (512, 1.0) and all(budget.shadowed)
+
+
+def test_a_scene_already_below_the_sharp_scale_keeps_its_pool_where_its_suns_fit():
+    # 4 suns at 0.3: 4 x 17 = 68 pages, far below the 2048 of 512 MB; no reason to raise the pool
+    budget = shadow_budget([1.0] * 4, 512, 0.3)
+    assert (budget.pool_mb, budget.resolution_scale) == (512, 0.3) and all(budget.shadowed)
+
+
+def test_suns_that_exactly_fill_the_pool_fit():
+    # 4 suns x 17 pages at 0.3 = 68 pages = 17 MB x 4 pages per MB: full, not over
+    budget = shadow_budget([1.0] * 4, 17, 0.3)
+    assert (budget.pool_mb, budget.resolution_scale) == (17, 0.3) and all(budget.shadowed)
+
+
+@pytest.mark.parametrize("pool", [64, 2048])
+def test_beyond_any_pool_the_largest_one_is_used_at_the_lowest_scale(pool):
+    # 1000 suns x 13.5 pages = 13500 pages: more than 1024 MB (4096 pages) or 2048 MB (8192) hold.
+    # From 64 MB the pool goes up to 1024 MB: 4096 // 13.5 = 303 suns; a 2048 MB pool stays: 8192 // 13.5 = 606.
+    budget = shadow_budget(np.linspace(2.0, 1.0, 1000), pool)
+    largest = max(pool, MAX_POOL_MB)
+    fitting = {MAX_POOL_MB: 303, 2048: 606}[largest]
+    assert (budget.pool_mb, budget.resolution_scale) == (largest, 0.2)
+    assert budget.shadowed == tuple([True] * fitting + [False] * (1000 - fitting))
+
+
+def test_among_equally_bright_suns_the_earlier_ones_cast_the_shadows():
+    # 400 suns alternately of energy 1 and 2: 303 fit at 1024 MB, 0.2; all 200 of energy 2, then
+    # the first 103 of energy 1 (indices 0, 2, .., 204)
+    budget = shadow_budget([1.0, 2.0] * 200)
+    expected = tuple(index % 2 == 1 or index <= 204 for index in range(400))
+    assert budget.shadowed == expected and sum(expected) == 303
+
+
+def test_unsigned_integer_energies_rank_by_value():
+    # -energies of an unsigned array would wrap round (-1 -> 2^32 - 1) and rank the dimmest first
+    energies = np.arange(1, 401, dtype=np.uint32)
+    budget = shadow_budget(energies)
+    assert budget.shadowed == tuple([False] * 97 + [True] * 303)
