@@ -235,3 +235,22 @@ def test_coarse_cells_are_exact_whatever_the_chunking(monkeypatch):
     whole = coarse_direction_sums(radiance)
     monkeypatch.setattr(irradiance, "CHUNK_PIXELS", 16)  # one row per chunk, two rows per band
     np.testing.assert_allclose(coarse_direction_sums(radiance), whole, rtol=1e-12, atol=1e-18)
+
+
+def test_cached_irradiance_from_cells_does_not_sweep_the_image_again(monkeypatch):
+    # An 8 x 16 image on the 128 x 64 grid: one pixel a cell, so the cells' irradiance is the
+    # full-resolution sum exactly.
+    from addon.core import irradiance
+
+    radiance = np.random.default_rng(8).random((8, 16, 3)).astype(np.float32)
+    cells = CoarseCells(8, 16)
+    cells.add(0, luminance(radiance.astype(np.float64)))
+    monkeypatch.setattr(irradiance, "_cache", irradiance.OrderedDict())
+
+    def no_second_sweep(*args, **kwargs):
+        raise AssertionError("the image was swept again although its cells were given")
+
+    monkeypatch.setattr(irradiance, "coarse_direction_sums", no_second_sweep)
+    probe = cached_probe_irradiance(radiance, key="file-sha", cells=cells)
+    np.testing.assert_allclose(probe.irradiance, full_resolution_irradiance(radiance, probe.normals), rtol=1e-9)
+    assert cached_probe_irradiance(radiance, key="file-sha") is probe

@@ -64,6 +64,15 @@ def test_writing_is_atomic_and_reads_back(tmp_path, monkeypatch):
         write_bytes_atomically(tmp_path / "missing" / "lights.json", b"{}")
 
 
+@pytest.mark.parametrize("number", [float("nan"), float("inf"), float("-inf")])
+def test_nan_and_infinity_are_refused_and_the_old_file_kept(tmp_path, number):
+    path = tmp_path / "lights.json"
+    path.write_text("old", encoding="utf-8")
+    with pytest.raises(ValueError, match="not JSON compliant"):
+        write_json_atomically(path, {"total_rgb": [1.0, number, 3.0]})  # not JSON: no reader could use it
+    assert path.read_text(encoding="utf-8") == "old" and os.listdir(tmp_path) == ["lights.json"]
+
+
 def full_disk(source, target):
     raise OSError("disk full")
 

@@ -71,6 +71,15 @@ def test_the_rule_picks_and_scales_one_angle(scale, rule):
         assert sun_angle(light, rule, scale) == pytest.approx(min(size * scale, np.pi))
 
 
+def test_the_angle_is_unscaled_by_default():
+    radiance = np.random.default_rng(7).random((16, 32, 3)).astype(np.float32) ** 6
+    for light in extract_lights(radiance, 32).lights:
+        assert max(light.angle, light.spread_angle) < np.pi / 2  # so that twice either is still below pi
+        assert sun_angle(light, "region") == light.angle
+        assert sun_angle(light, "spread") == light.spread_angle
+        assert sun_angle(light, "hard") == 0.0
+
+
 def test_an_unknown_rule_is_refused():
     light = extract_lights(np.ones((4, 8, 3), np.float32), 1).lights[0]
     with pytest.raises(ValueError, match="sun angle rule"):
