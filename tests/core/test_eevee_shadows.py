@@ -96,7 +96,8 @@ def test_among_equally_bright_suns_the_earlier_ones_cast_the_shadows():
 
 
 def test_unsigned_integer_energies_rank_by_value():
-    # -energies of an unsigned array would wrap round (-1 -> 2^32 - 1) and rank the dimmest first
-    energies = np.arange(1, 401, dtype=np.uint32)
+    # -energies of an unsigned array would wrap round (-x -> 2^32 - x) and rank a black sun (-0 = 0)
+    # as the brightest; 303 of the 400 fit: the suns of energy 97 .. 399
+    energies = np.arange(400, dtype=np.uint32)
     budget = shadow_budget(energies)
     assert budget.shadowed == tuple([False] * 97 + [True] * 303)
