@@ -6,7 +6,8 @@ import os
 import pytest
 
 from addon.core.light_list import (
-    light_list_document, light_set_from_document, read_light_list, write_bytes_atomically, write_json_atomically)
+    light_list_document, light_set_from_document, read_earlier_json, read_light_list, write_bytes_atomically,
+    write_json_atomically)
 from addon.core.lights import Light, LightSet
 
 LIGHT = Light(direction=(0.0, 0.6, 0.8), rgb=(1.0, 2.0, 3.0), strength=1.8682, color=(0.5, 1.0, 1.5),
@@ -71,6 +72,29 @@ def test_nan_and_infinity_are_refused_and_the_old_file_kept(tmp_path, number):
     with pytest.raises(ValueError, match="not JSON compliant"):
         write_json_atomically(path, {"total_rgb": [1.0, number, 3.0]})  # not JSON: no reader could use it
     assert path.read_text(encoding="utf-8") == "old" and os.listdir(tmp_path) == ["lights.json"]
+
+
+@pytest.mark.parametrize("document", [None, {"done": ["sky.exr", "Ängsö.hdr"], "count": 3}, [1.5, "x"]])
+def test_an_earlier_runs_ledger_reads_back_as_any_json_value(tmp_path, document):
+    path = tmp_path / "summary.json"
+    path.write_bytes(json.dumps(document, ensure_ascii=False).encode("utf-8"))
+    assert read_earlier_json(path) == document
+
+
+@pytest.mark.parametrize("contents, reason", [
+    (None, "No such file or directory"),
+    (b'{"done": [', "Expecting value"),
+    (b'{"name": "\xc4ngs\xf6"}', "can't decode byte 0xc4"),  # Latin-1, not UTF-8
+])
+def test_an_unreadable_ledger_is_one_line_naming_the_file_and_the_way_out(tmp_path, contents, reason):
+    path = tmp_path / "summary.json"
+    if contents is not None:
+        path.write_bytes(contents)
+    with pytest.raises(ValueError) as raised:
+        read_earlier_json(path)
+    message = str(raised.value)
+    assert message.startswith(f"cannot read {path} (") and message.endswith("); pass --force to start afresh")
+    assert reason in message and "\n" not in message and raised.value.__cause__ is None
 
 
 def full_disk(source, target):
