@@ -137,6 +137,20 @@ def read_radiance(path):
     return pixels
 
 
+def _stop_exr_threads():
+    """Stop OpenEXR's thread pool before this process forks. A forked child (a multiprocessing or
+    test-runner worker) would inherit the pool without its threads, and its first EXR read would
+    wait for them forever (tearing that pool down in the child crashes). read_exr starts a new
+    pool at its next read, in the parent and in the child."""
+    exr_module = sys.modules.get("OpenEXR")
+    if exr_module is not None and hasattr(exr_module, "set_global_thread_count"):
+        exr_module.set_global_thread_count(0)
+
+
+if hasattr(os, "register_at_fork"):  # POSIX
+    os.register_at_fork(before=_stop_exr_threads)
+
+
 @contextlib.contextmanager
 def native_output_silenced():
     """Send stdout and stderr - Python's and the file descriptors beneath - to nowhere while

@@ -1,5 +1,9 @@
 import hashlib
+import os
+import signal
 import sys
+import time
+import warnings
 
 import numpy as np
 import OpenEXR
@@ -251,6 +255,35 @@ def test_exr_without_colour_or_missing_openexr_is_explained(tmp_path, monkeypatc
         read_probe_pixels(rgba)
     assert str(error.value) == f"{rgba}: reading EXR needs the OpenEXR package (pip install OpenEXR)"
 
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork() on this system")
+def test_a_forked_child_reads_exr_after_its_parent_did(tmp_path):
+    """A child forked after its parent read an EXR (as a multiprocessing or mutmut worker is) reads
+    EXRs too, instead of waiting forever on the parent's OpenEXR threads, which it does not have
+    (or crashing, where the child itself drops that pool)."""
+    path = tmp_path / "a.exr"
+    write_exr(path, {"RGB": np.full((300, 40, 3), 2.0, np.float32)})  # two bands of rows
+    assert (read_probe_pixels(path) == 2.0).all()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # "this process is multi-threaded"
+        child = os.fork()
+    if child == 0:
+        try:
+            os._exit(0 if (read_probe_pixels(path) == 2.0).all() else 1)
+        finally:
+            os._exit(2)
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline:
+        finished, status = os.waitpid(child, os.WNOHANG)
+        if finished:
+            assert os.waitstatus_to_exitcode(status) == 0
+            assert (read_probe_pixels(path) == 2.0).all()  # and the parent still reads, on a new pool
+            return
+        time.sleep(0.05)
+    os.kill(child, signal.SIGKILL)
+    os.waitpid(child, 0)
+    pytest.fail("the forked child was still reading a 300 x 40 EXR after 30 s")
 
 def test_file_sha256_reads_the_whole_file_in_chunks(tmp_path):
     data = np.random.default_rng(3).integers(0, 256, 3 * (1 << 20) + 17, dtype=np.uint8).tobytes()
