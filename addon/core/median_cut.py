@@ -25,17 +25,12 @@ def median_cut_regions(energy_map, count, bounds=None):
     while len(regions) < count:
         splittable = [k for k, ((x0, y0, x1, y1), _) in enumerate(regions) if (x1 - x0) * (y1 - y0) > 1]
         wanted = count - len(regions)
-        if wanted < len(splittable):
-            energies = dict(zip(splittable, in_threads(lambda k: _energy(energy_map, *regions[k]), splittable)))
-            splittable.sort(key=lambda k: -energies[k])
+        if wanted < len(splittable):  # never in the first round: each region here is a half, with its energy
+            splittable.sort(key=lambda k: -float(regions[k][1][1][-1]))  # the last of its cumulative energy
             splittable = splittable[:wanted]
         halves = dict(zip(splittable, in_threads(lambda k: split_at_median(energy_map, *regions[k]), splittable)))
         regions = [half for k, entry in enumerate(regions) for half in halves.get(k, (entry,))]
     return [region for region, _ in regions]
-
-
-def _energy(energy_map, region, inherited):
-    return float(inherited[1][-1]) if inherited is not None else energy_map.region_energy(*region)
 
 
 def cuts_across_columns(energy_map, region):
