@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -232,3 +234,37 @@ def test_numbers_that_would_give_non_finite_lights_are_refused(options, message)
     radiance = np.full((4, 8, 3), 1e3, np.float32)
     with pytest.raises(ValueError, match=message):
         extract_lights(radiance, 4, **options)
+
+
+def test_refusals_of_the_lookup_and_the_strength_carry_the_whole_message():
+    radiance = np.full((4, 8, 3), 1e3, np.float32)
+    with pytest.raises(ValueError) as error:
+        extract_lights(radiance, 4, lookup_matrix=np.diag([1.0, 0.0, 1.0]))
+    assert str(error.value) == "the lookup matrix must be finite and invertible"
+    with pytest.raises(ValueError) as error:
+        extract_lights(radiance, 4, lookup_matrix=oracles.euler_xyz(20.0, 0.0, 0.0), horizon_split=True)
+    assert str(error.value) == ("a horizon split needs a lookup that keeps the world's up axis (no rotation, or a "
+                                "turn about Z only); this one tilts it")
+    with pytest.raises(ValueError) as error:
+        extract_lights(radiance, 4, strength_scale=1e308)
+    assert str(error.value) == ("strength 1e+308 makes the lights' irradiance overflow to infinity; "
+                                "use a smaller strength")
+
+
+def test_an_overflowing_strength_is_refused_without_numpy_warnings():
+    """1e308 x 1e3 overflows in the sums, and inf / inf is invalid in the colours: both are expected
+    and refused as one error, so NumPy must not also warn about them."""
+    radiance = np.full((4, 8, 3), 1e3, np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match="overflow to infinity"):
+            extract_lights(radiance, 4, strength_scale=1e308)
+
+
+def test_a_float32_lookup_matrix_is_used_in_double_precision():
+    """The lights of a float32 matrix are those of the same numbers in float64, to the last bit:
+    the matrix is inverted in float64, not in float32 (which would turn directions by ~1e-7)."""
+    radiance = fixed_probe(6, 12, "random")
+    lookup = oracles.euler_xyz(10.0, 20.0, 30.0).astype(np.float32)
+    assert extract_lights(radiance, 5, lookup_matrix=lookup).lights == extract_lights(
+        radiance, 5, lookup_matrix=lookup.astype(np.float64)).lights
