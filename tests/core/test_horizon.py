@@ -128,3 +128,34 @@ def test_a_tilted_lookup_or_a_single_light_is_refused():
         with pytest.raises(ProbeError, match="at least 2 lights"):
             extract_lights(radiance, 1, method=method, horizon_split=True)
     assert len(extract_lights(radiance, 8, lookup_matrix=z_turn(20.0), horizon_split=True).lights) == 8
+
+
+def test_the_variance_cut_lets_the_two_sides_compete_by_variance():
+    """A 4 x 8 probe: a dim sky with two lit pixels far apart, a ground with one bright pixel.
+    4 lights by variance: the sky has all the variance (the ground's one pixel has none), so it is
+    cut first, between its two pixels; then every region has none, and the brightest (the
+    ground) is cut: 2 in the sky, 2 on the ground. The median cut shares by energy instead: the
+    ground has 1000 times the sky's, so ideal 0.004 : 3.996, which is 1 : 3."""
+    radiance = np.zeros((4, 8, 3), np.float32)
+    radiance[0, 1] = radiance[1, 6] = 1.0
+    radiance[3, 2] = 1000.0
+    for method, in_the_sky in (("variance", 2), ("median-cut", 1)):
+        regions = [light.region for light in extract_lights(radiance, 4, method=method, horizon_split=True).lights]
+        assert sum(region[3] <= 2 for region in regions) == in_the_sky, method
+        assert (coverage(regions, 4, 8) == 1).all() and not any(straddles(region, 4) for region in regions)
+
+
+def test_a_side_gets_no_more_lights_than_its_pixels():
+    """2 x 4 probe, black sky: 8 lights are one per pixel, 4 on each side, however bright the ground."""
+    radiance = np.zeros((2, 4, 3), np.float32)
+    radiance[1] = 10.0
+    for method in ("median-cut", "variance"):
+        regions = sorted(light.region for light in extract_lights(radiance, 8, method=method, horizon_split=True).lights)
+        assert regions == sorted((x, y, x + 1, y + 1) for y in range(2) for x in range(4)), method
+
+
+def test_single_pixel_halves_of_a_one_column_probe():
+    radiance = np.ones((2, 1, 3), np.float32)
+    for method in ("median-cut", "variance"):
+        regions = [light.region for light in extract_lights(radiance, 2, method=method, horizon_split=True).lights]
+        assert sorted(regions) == [(0, 0, 1, 1), (0, 1, 1, 2)], method
