@@ -12,6 +12,7 @@ from addon.core.median_cut import median_cut_regions
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
 from addon.core.sphere import pixel_direction
+from addon.core import variance_cut
 from addon.core.variance_cut import RegionVariance, variance_cut_regions
 from tests.core import oracles
 from tests.core.invariants import coverage, exact_total
@@ -178,3 +179,67 @@ def test_light_below_the_noise_floor_counts_as_none(count):
     faint[2, 3] = 1.0
     black = np.where(faint == 1.0, faint, 0.0).astype(np.float32)
     assert variance_cut_regions(EnergyMap(faint), count) == variance_cut_regions(EnergyMap(black), count)
+
+
+class CountingEnergyMap(EnergyMap):
+    """An energy map that records every weighted profile (a pass over a region's pixels) made of it."""
+
+    def __init__(self, radiance):
+        super().__init__(radiance)
+        self.reads = []
+
+    def column_profile(self, x0, y0, x1, y1, row_weights=None):
+        if row_weights is not None:
+            self.reads.append(("columns", (x0, y0, x1, y1)))
+        return super().column_profile(x0, y0, x1, y1, row_weights)
+
+    def row_profile(self, x0, y0, x1, y1, column_weights=None):
+        if column_weights is not None:
+            self.reads.append(("rows", (x0, y0, x1, y1)))
+        return super().row_profile(x0, y0, x1, y1, column_weights)
+
+
+@pytest.mark.parametrize("lit, region, halves, read", [
+    # two lit pixels side by side: only the cut between them leaves no variance; the narrower half is read
+    ([(1, 2), (1, 3)], (0, 0, 8, 4), ((0, 0, 3, 4), (3, 0, 8, 4)), ("rows", (0, 0, 3, 4))),
+    ([(1, 4), (1, 5)], (0, 0, 8, 4), ((0, 0, 5, 4), (5, 0, 8, 4)), ("rows", (5, 0, 8, 4))),
+    # one above the other in a one-column strip: the cut between their rows, the shorter half read
+    ([(2, 0), (3, 0)], (0, 0, 1, 8), ((0, 0, 1, 3), (0, 3, 1, 8)), ("columns", (0, 0, 1, 3))),
+    ([(4, 0), (5, 0)], (0, 0, 1, 8), ((0, 0, 1, 5), (0, 5, 1, 8)), ("columns", (0, 5, 1, 8))),
+])
+def test_a_cut_reads_only_its_smaller_half(lit, region, halves, read):
+    """The region's own two profiles are read once; the cut then sums the profile across it for the
+    smaller half only, and each half keeps both of its profiles, equal to
+    those summed afresh, and no others are kept."""
+    radiance = np.zeros((8, 16, 3), np.float32)
+    for y, x in lit:
+        radiance[y, x] = 1.0
+    energy_map = CountingEnergyMap(radiance)
+    moments = RegionVariance(energy_map)
+    assert tuple(half for half, _ in moments.split(region)) == halves
+    assert energy_map.reads == [("columns", region), ("rows", region), read]
+    assert set(moments.profiles) == set(halves)
+    fresh = RegionVariance(EnergyMap(radiance))
+    for half in halves:
+        scale = fresh.column_moments(half).max() + 1e-300
+        np.testing.assert_allclose(moments.column_moments(half), fresh.column_moments(half), rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(moments.row_moments(half), fresh.row_moments(half), rtol=0, atol=1e-12 * scale)
+    assert len(energy_map.reads) == 3  # the halves' moments above were kept, not read again
+
+
+@pytest.mark.parametrize("count", [2, 7, 20, 32])
+def test_a_variance_cut_reads_the_image_twice_and_then_one_smaller_half_per_cut(count, monkeypatch):
+    """count - 1 cuts, each summing one profile of its smaller half; every other profile is inherited.
+    Moments are kept only for regions that may still be cut: none for single pixels."""
+    energy_map = CountingEnergyMap(fixed_probe(4, 8, "random"))
+    made = []
+
+    class Recorded(RegionVariance):
+        def __init__(self, energy_map):
+            super().__init__(energy_map)
+            made.append(self)
+
+    monkeypatch.setattr(variance_cut, "RegionVariance", Recorded)
+    regions = variance_cut_regions(energy_map, count)
+    assert len(regions) == count and len(energy_map.reads) == count + 1
+    assert set(made[0].profiles) == {r for r in regions if (r[2] - r[0]) * (r[3] - r[1]) > 1}
