@@ -236,3 +236,40 @@ def test_a_mirrored_matrix_records_the_rotation_of_its_negative():
     np.testing.assert_allclose(rotation_euler_degrees(oracles.euler_xyz(0.0, 90.0, 0.0)), (0.0, 90.0, 0.0), atol=1e-6)
     np.testing.assert_allclose(rotation_euler_degrees(oracles.euler_xyz(0.0, -90.0, 0.0)), (0.0, -90.0, 0.0),
                                atol=1e-6)
+
+
+def test_a_non_finite_component_is_named_in_the_whole_message():
+    with pytest.raises(ProbeError) as error:
+        vector_transform_matrix("VECTOR", ZERO, (0.0, float("nan"), 1.5), (1, 1, 1))
+    assert str(error.value) == "Mapping: Rotation (0, nan, 1.5) is not a finite number in every component"
+
+
+def test_a_scale_is_uniform_within_a_millionth_of_its_size_however_small():
+    """Sizes that differ by 5e-6 of them are not uniform, 5e-7 are; the test is relative, so a
+    scale of 1e-9 with one component three times the others is not uniform either."""
+    assert following_turn("VECTOR", (1.0, 1.0 + 5e-6, 1.0)) is None
+    assert following_turn("VECTOR", (1.0, 1.0 + 5e-7, -1.0)) is not None
+    assert following_turn("TEXTURE", (1e-9, 3e-9, 1e-9)) is None
+    assert following_turn("TEXTURE", (1e-9, -1e-9, 1e-9)) is not None
+
+
+def test_a_float32_rig_matrix_is_inverted_in_double_precision():
+    """fixed @ rig^-1 times rig gives back fixed to 1e-12; a float32 inverse would be off by ~1e-7."""
+    rig = (2.0 * oracles.euler_xyz(10.0, 20.0, 30.0)).astype(np.float32)
+    fixed = np.diag([1.0, 2.0, 0.5])
+    np.testing.assert_allclose(rig_lookup_matrix(rig, fixed) @ rig.astype(np.float64), fixed, rtol=0, atol=1e-12)
+
+
+def test_same_direction_map_compares_in_double_precision_to_an_absolute_tolerance():
+    """Both matrices are scaled to determinant 1 in float64: a float32 matrix is the same map as its
+    float64 copy even to 1e-12. The tolerance is absolute: two shears with determinant 1 whose
+    off-diagonal entries 10 and 10.00015 differ by 1.5e-4 are not the same map to 1e-4."""
+    matrix = (3.0 * oracles.euler_xyz(10.0, 20.0, 30.0)).astype(np.float32)
+    assert same_direction_map(matrix, matrix.astype(np.float64), tolerance=1e-12)
+    assert same_direction_map(matrix.astype(np.float64), matrix, tolerance=1e-12)
+    shear = np.eye(3)
+    shear[0, 1] = 10.0
+    other = shear.copy()
+    other[0, 1] = 10.00015
+    assert not same_direction_map(shear, other)
+    assert same_direction_map(shear, other, tolerance=2e-4)
