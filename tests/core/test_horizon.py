@@ -1,8 +1,10 @@
 """The horizon split: a first cut at the world's horizon, then each method on the two sides."""
 
+import warnings
+
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -29,6 +31,10 @@ def x_turn(degrees):
     (np.diag([2.0, 0.5, -1.0]), True),  # scales and a flipped up axis keep the horizontal plane
     (x_turn(0.5), False),
     (z_turn(30.0) @ x_turn(90.0), False),
+    (np.array([[4.0, 0.0, 0.0], [0.0, 4.0, 0.0], [4e-9, 0.0, 4.0]]), True),  # exactly 1e-9 of the largest entry
+    (np.array([[4.0, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, 5e-9, 4.0]]), False),
+    (1e3 * x_turn(np.degrees(5e-10)), True),  # a tilt of 5e-10 rad: 5e-7 against 1e-9 of 1000
+    (1e-3 * x_turn(np.degrees(5e-6)), False),  # 5e-9 against 1e-9 of 0.001: relative, not absolute
 ])
 def test_the_horizon_is_a_row_only_while_the_up_axis_is_kept(matrix, keeps):
     assert horizon_is_a_row(matrix) is keeps
@@ -40,24 +46,35 @@ def test_the_horizon_is_a_row_only_while_the_up_axis_is_kept(matrix, keeps):
     (5, (1.0, 1.0), (512, 512), [3, 2]),  # equal remainders: the first side first
     (10, (9.0, 1.0), (4, 512), [4, 6]),  # a side cannot have more lights than pixels
     (2, (1e-9, 1.0), (8, 8), [1, 1]),
+    (7, (1.0, 1.0, 2.0, 2.0), (9, 9, 9, 9), [1, 1, 3, 2]),  # ideal 7/6, 7/6, 7/3, 7/3: the first of equal remainders
+    (5, (0.0, 0.0), (40, 40), [3, 2]),  # a black probe: an even share, 2.5 each
+    (7, (0.0, 0.0, 0.0), (40, 40, 40), [3, 2, 2]),
 ])
 def test_lights_are_shared_in_proportion_to_energy(count, energies, capacities, expected):
     assert share_counts(count, energies, np.array(capacities)) == expected
 
 
 @given(st.integers(2, 60), st.floats(0.0, 1e3), st.floats(0.0, 1e3), st.integers(1, 40), st.integers(1, 40))
+@example(5, 0.0, 0.0, 40, 40)  # black: 2.5 each
+@example(7, 0.0, 0.0, 2, 40)  # black, the sky full at 2
+@example(5, 9.0, 1.0, 2, 2)  # one light more than the pixels
 def test_two_sides_get_the_feasible_count_nearest_their_energys_share(count, sky, ground, sky_pixels, ground_pixels):
     """Brute force over every split (a, count - a) with at least one light and at most one a pixel on
     each side: the sky's count is the feasible one nearest count x its share of the energy (an even
-    share for a black probe), the larger on a tie (the first side takes an equal remainder)."""
-    if count > sky_pixels + ground_pixels:
-        with pytest.raises(ProbeError, match=f"^{count} lights do not fit in {sky_pixels + ground_pixels} pixels$"):
-            share_counts(count, (sky, ground), np.array([sky_pixels, ground_pixels]))
-        return
+    share for a black probe), the larger on a tie (the first side takes an equal remainder); never
+    with a NumPy warning (a black probe's energies are not divided by their total of 0)."""
+    capacities = np.array([sky_pixels, ground_pixels])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        if count > sky_pixels + ground_pixels:
+            with pytest.raises(ProbeError, match=f"^{count} lights do not fit in {sky_pixels + ground_pixels} pixels$"):
+                share_counts(count, (sky, ground), capacities)
+            return
+        shares = share_counts(count, (sky, ground), capacities)
     ideal = count * (sky / (sky + ground) if sky + ground > 0 else 0.5)
     feasible = [a for a in range(1, count) if a <= sky_pixels and count - a <= ground_pixels]
     best = min(feasible, key=lambda a: (abs(a - ideal), -a))
-    assert share_counts(count, (sky, ground), np.array([sky_pixels, ground_pixels])) == [best, count - best]
+    assert shares == [best, count - best]
 
 
 def test_the_minimum_of_one_light_is_taken_from_the_largest_excess():
@@ -67,6 +84,9 @@ def test_the_minimum_of_one_light_is_taken_from_the_largest_excess():
     raised to 1, 1, 3, which is 5: the third gives one back."""
     assert share_counts(3, (0.01, 0.01, 10.0), np.array([9, 9, 9])) == [1, 1, 1]
     assert share_counts(4, (0.01, 0.01, 10.0), np.array([9, 9, 9])) == [1, 1, 2]
+    # ideal 0.1, 0.1, 2.0, 5.8 of 8: floors 0, 0, 2, 5 raised to 1, 1, 2, 5 make 9; the excesses are
+    # 2 - 2.0 = 0 and 5 - 5.8 = -0.8, so the third side gives its light back, not the largest
+    assert share_counts(8, (0.1, 0.1, 2.0, 5.8), np.array([9, 9, 9, 9])) == [1, 1, 1, 5]
     with pytest.raises(ProbeError, match="^a horizon split needs at least 3 lights, got 2$"):
         share_counts(2, (1.0, 1.0, 1.0), np.array([9, 9, 9]))
 
@@ -118,6 +138,12 @@ def test_without_the_split_a_region_can_straddle_the_horizon():
     assert all(straddles(light.region, 16) for light in extract_lights(radiance, 2).lights)
     split = extract_lights(radiance, 2, horizon_split=True).lights
     assert sorted(light.region for light in split) == [(0, 0, 32, 8), (0, 8, 32, 16)]
+
+
+def test_an_image_one_row_high_has_no_horizon_to_split_at():
+    with pytest.raises(ProbeError) as error:
+        extract_lights(np.ones((1, 8, 3), np.float32), 2, horizon_split=True)
+    assert str(error.value) == "a 8x1 image has no rows on both sides of the horizon"
 
 
 def test_a_tilted_lookup_or_a_single_light_is_refused():
