@@ -46,6 +46,12 @@ def test_euler_matrices_written_out_by_hand():
     np.testing.assert_allclose(euler_xyz_matrix((30, 0, 0)) @ (0, 1, 0), (0, np.sqrt(3) / 2, 0.5), atol=1e-12)
 
 
+
+def test_euler_matrix_defaults_to_blenders_xyz_order():
+    np.testing.assert_allclose(euler_matrix(np.radians((30.0, -20.0, 50.0))), oracles.euler_xyz(30.0, -20.0, 50.0),
+                               atol=1e-12)
+
+
 ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 
 
