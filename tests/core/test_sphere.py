@@ -2,8 +2,8 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from addon.core.sphere import (cone_angle, direction_to_pixel, euler_matrix, euler_xyz_matrix, pixel_direction,
-                               row_solid_angles)
+from addon.core.sphere import (cone_angle, direction_to_pixel, euler_matrix, euler_xyz_matrix, mean_cosine_cone_angle,
+                               pixel_direction, row_solid_angles)
 from tests.core import oracles
 
 angles = st.floats(-360, 360, allow_nan=False)
@@ -83,3 +83,16 @@ def test_directions_a_rounding_step_past_a_pole_land_on_its_edge():
     for z, y in ((np.nextafter(1.0, 2.0), 0.0), (np.nextafter(-1.0, -2.0), 32.0)):
         u, v = direction_to_pixel(np.array([0.0, 0.0, z]), 64, 32)
         assert np.isfinite(u) and v == y
+
+
+def test_float32_angles_and_mean_cosines_are_computed_in_double_precision():
+    """Blender stores rotations and many values as float32: the results are those of the same numbers
+    in float64 (a float32 cosine or arccos would be off by ~1e-8)."""
+    degrees = np.array([30.1, -20.3, 50.7], np.float32)
+    expected = oracles.euler_xyz(*degrees.astype(np.float64))
+    np.testing.assert_allclose(euler_xyz_matrix(degrees), expected, rtol=0, atol=1e-14)
+    radians = np.array([0.5, -0.3, 1.2], np.float32)
+    expected = oracles.euler_xyz(*np.degrees(radians.astype(np.float64)))
+    np.testing.assert_allclose(euler_matrix(radians), expected, rtol=0, atol=1e-14)
+    mean_cosine = np.float32(0.9)
+    assert mean_cosine_cone_angle(mean_cosine) == 2.0 * np.arccos(2.0 * float(mean_cosine) - 1.0)
