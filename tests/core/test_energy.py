@@ -14,16 +14,16 @@ def expected_energy(radiance):
 
 
 def test_weighted_profiles_of_a_region_many_chunks_tall_are_its_pixel_sums():
-    """A probe 16384 pixels wide takes 4 rows per chunk (2^16 pixels): a 7-row region starting at
-    row 1 is summed in two chunks (4 rows, then 3), each of which must meet its own rows' weights."""
-    height, width = 8, 16384
+    """A probe 16384 pixels wide takes 4 rows per chunk (2^16 pixels): an 11-row region starting at
+    row 1 is summed in three chunks (4, 4, then 3 rows), each of which must meet its own rows' weights."""
+    height, width = 12, 16384
     assert CHUNK_PIXELS // width == 4
     radiance = np.random.default_rng(7).uniform(0.0, 10.0, (height, width, 3)).astype(np.float32)
     energy_map = EnergyMap(radiance)
     np.testing.assert_allclose(energy_map.energy, expected_energy(radiance), rtol=1e-6)
     energy = energy_map.energy.astype(np.float64)
     x0, y0, x1, y1 = 3, 1, width, height
-    row_weights = np.stack([np.ones(height), np.arange(height) + 1.0, (np.arange(height) - 3.5) ** 2])
+    row_weights = np.stack([np.ones(height), np.arange(height) + 1.0, (np.arange(height) - 5.5) ** 2])
     expected = [(energy[y0:y1, x0:x1] * row_weights[k, y0:y1, None]).sum(axis=0) for k in range(3)]
     np.testing.assert_allclose(energy_map.column_profile(x0, y0, x1, y1, row_weights), expected, rtol=1e-12)
     column_weights = np.stack([np.ones(width), np.cos(np.arange(width) / 100.0)], axis=1)
