@@ -46,3 +46,15 @@ def test_a_thread_limit_of_one_runs_everything_in_the_callers_thread():
         assert thread_count() == 1
     finally:
         limit_threads(before)
+
+
+def test_two_items_run_at_once_on_two_threads():
+    """Each call waits for the other at a barrier: run one after the other, the first would wait
+    in vain (and the barrier break after 10 s)."""
+    before = thread_count()
+    try:
+        limit_threads(2)
+        barrier = threading.Barrier(2, timeout=10.0)
+        assert in_threads(lambda item: (barrier.wait(), item)[1], ["a", "b"]) == ["a", "b"]
+    finally:
+        limit_threads(before)

@@ -11,6 +11,7 @@ import pytest
 
 from addon.core import probe
 from addon.core.probe import ProbeError, prepare_radiance
+from addon.core.parallel import limit_threads, thread_count
 from addon.core.probe_file import file_sha256, read_probe_pixels
 
 
@@ -45,9 +46,62 @@ def test_exr_layouts_read_top_row_first(tmp_path, dtype, layout):
     else:
         write_exr(path, {"RGB": pixels}, tiled=layout == "tiled")
         expected = pixels
-    radiance = prepare_radiance(read_probe_pixels(path))
+    pixels_read = read_probe_pixels(path)
+    assert pixels_read.shape == ((8, 16) if layout == "Y" else (8, 16, 3))  # luminance alone: H x W
+    radiance = prepare_radiance(pixels_read)
     assert radiance.dtype == np.float32 and radiance.shape == (8, 16, 3)
     assert np.array_equal(radiance, expected.astype(np.float32))
+
+
+def test_an_exr_data_window_away_from_the_origin_is_read_whole(tmp_path):
+    """Pixels (2, 3) to (9, 6) of a 12 x 10 display window: the 8 x 4 pixels stored, nothing else."""
+    pixels = gradient(4, 8, np.float32)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage,
+              "dataWindow": (np.array([2, 3], np.int32), np.array([9, 6], np.int32)),
+              "displayWindow": (np.array([0, 0], np.int32), np.array([11, 9], np.int32))}
+    with OpenEXR.File(header, {"RGB": pixels}) as exr:
+        exr.write(str(tmp_path / "window.exr"))
+    np.testing.assert_array_equal(read_probe_pixels(tmp_path / "window.exr"), pixels)
+
+
+def test_exr_is_decoded_on_as_many_threads_as_the_core_may_use(tmp_path):
+    path = tmp_path / "a.exr"
+    write_exr(path, {"RGB": np.ones((4, 8, 3), np.float32)})
+    before = thread_count()
+    try:
+        for count in (3, 1):
+            limit_threads(count)
+            read_probe_pixels(path)
+            assert OpenEXR.global_thread_count() == count
+    finally:
+        limit_threads(before)
+
+
+def test_running_out_of_memory_while_decoding_an_exr_is_one_line(tmp_path, monkeypatch):
+    """The image was allocated but the library could not get memory for a band: the message names
+    the file and the image's 2048 * 1024 * 3 * 4 bytes = 0.0234 GiB."""
+    path = tmp_path / "big.exr"
+    write_exr(path, {"RGB": np.ones((1024, 2048, 3), np.float32)})
+    real = OpenEXR.InputFile
+
+    class BandsOutOfMemory:
+        def __init__(self, name):
+            self.exr = real(name)
+
+        def header(self):
+            return self.exr.header()
+
+        def channels(self, *arguments):
+            raise MemoryError
+
+        def close(self):
+            self.exr.close()
+
+    monkeypatch.setattr(OpenEXR, "InputFile", BandsOutOfMemory)
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(path)
+    assert str(error.value) == (f"{path}: a 2048x1024 EXR needs 0.02 GiB of memory, more than is free; "
+                                "use a smaller image or free memory")
 
 
 def test_tiled_mipmapped_exr_reads_level_zero(shared_probe):
@@ -188,17 +242,23 @@ def test_broken_files_give_one_clear_error(tmp_path, capfd, content, message):
     assert capfd.readouterr() == ("", "")
 
 
-def test_truncated_files_say_so_and_print_nothing(tmp_path, capfd, shared_probe):
+def test_truncated_files_say_so_and_print_nothing(tmp_path, capfd):
+    from tests.core.test_rgbe import write_radiance
+
     pixels = np.ones((64, 128, 3), np.float16) * np.linspace(0, 4, 128, dtype=np.float16)[None, :, None]
     write_exr(tmp_path / "whole.exr", {"RGB": pixels})
     whole = (tmp_path / "whole.exr").read_bytes()
     (tmp_path / "cut.exr").write_bytes(whole[:len(whole) * 2 // 3])
-    hdr = open(shared_probe("debevec_latlong/grace_probe_latlong.hdr"), "rb").read()
+    rgbe = np.random.default_rng(4).integers(0, 256, (64, 128, 4), dtype=np.uint8)
+    hdr = write_radiance(tmp_path / "whole.hdr", rgbe).read_bytes()
     (tmp_path / "cut.hdr").write_bytes(hdr[:len(hdr) // 2])
-    for name in ("cut.exr", "cut.hdr"):
-        with pytest.raises(ProbeError, match="is truncated or corrupt") as refused:
-            read_probe_pixels(tmp_path / name)
-        assert "\n" not in str(refused.value)
+    with pytest.raises(ProbeError) as refused:
+        read_probe_pixels(tmp_path / "cut.exr")
+    assert str(refused.value) == (f"{tmp_path / 'cut.exr'}: the EXR file is truncated or corrupt "
+                                  "(its pixels cannot be decoded)")
+    with pytest.raises(ProbeError, match=r": the Radiance file is truncated or corrupt \(.+\)$") as refused:
+        read_probe_pixels(tmp_path / "cut.hdr")
+    assert "\n" not in str(refused.value)
     assert capfd.readouterr() == ("", "")
 
 
@@ -207,6 +267,11 @@ def test_missing_file_and_folder(tmp_path):
         read_probe_pixels(tmp_path / "nope.exr")
     with pytest.raises(ProbeError, match="is a folder, not an image file"):
         read_probe_pixels(tmp_path)
+    (tmp_path / "a.exr").write_bytes(b"v/1\x01")
+    through_a_file = tmp_path / "a.exr" / "b.exr"
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(through_a_file)
+    assert str(error.value) == f"{through_a_file}: cannot be read (Not a directory)"
 
 
 
