@@ -79,11 +79,12 @@ def prepare_radiance(pixels, force_aspect=False, name="probe"):
         band = rgb[rows]
         if not in_place:
             np.copyto(band, source[rows])  # a single channel broadcasts to grey
-        total = float(np.add.reduce(band, axis=None, dtype=np.float64))  # NaN or inf: not finite
+        with np.errstate(invalid="ignore"):  # +inf and -inf add to NaN, silently: the bad pixels are counted
+            total = float(np.add.reduce(band, axis=None, dtype=np.float64))  # NaN or inf: not finite
         bad = 0 if np.isfinite(total) else int(np.count_nonzero(~np.isfinite(band).all(axis=2)))
         if band.min() < 0.0:
             np.maximum(band, 0.0, out=band)
-        return bad, total > 0.0 or band.max() > 0.0
+        return bad, band.max() > 0.0
 
     results = in_threads(clean, bands(height, max(thread_count(), height * width // BAND_PIXELS)))
     bad_count = sum(bad for bad, _ in results)

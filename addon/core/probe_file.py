@@ -142,9 +142,8 @@ def _stop_exr_threads():
     test-runner worker) would inherit the pool without its threads, and its first EXR read would
     wait for them forever (tearing that pool down in the child crashes). read_exr starts a new
     pool at its next read, in the parent and in the child."""
-    exr_module = sys.modules.get("OpenEXR")
-    if exr_module is not None and hasattr(exr_module, "set_global_thread_count"):
-        exr_module.set_global_thread_count(0)
+    if hasattr(sys.modules.get("OpenEXR"), "set_global_thread_count"):  # imported, and a binding that has it
+        sys.modules["OpenEXR"].set_global_thread_count(0)
 
 
 if hasattr(os, "register_at_fork"):  # POSIX

@@ -218,12 +218,70 @@ def test_every_exponent_decodes_like_blenders_loader(tmp_path):
     np.testing.assert_array_equal(read_probe_pixels(path), from_blender)
 
 
+@pytest.mark.filterwarnings("error")  # and nothing but the one line: no NumPy warning about inf - inf
 def test_bad_pixels_are_counted_and_refused():
+    """Pixels, not values: a pixel NaN or infinite in several channels counts once; bad pixels
+    in one row and in different rows all count."""
     pixels = np.ones((4, 8, 3), np.float32)
     pixels[0, 0, 1] = np.nan
     pixels[2, 3] = np.inf
-    with pytest.raises(ProbeError, match="2 pixel\\(s\\) are NaN or infinite"):
-        prepare_radiance(pixels)
+    pixels[2, 6, :2] = -np.inf, np.nan
+    with pytest.raises(ProbeError) as error:
+        prepare_radiance(pixels, name="sky")
+    assert str(error.value) == "sky: 3 pixel(s) are NaN or infinite"
+
+
+def test_a_float32_rgb_image_is_cleaned_in_place_and_any_other_is_copied():
+    """As documented: a C-contiguous float32 RGB array is cleaned where it is, its negatives set to 0;
+    float64, RGBA and strided arrays come back as new float32 arrays and are left as they were."""
+    float32 = np.full((4, 8, 3), 2.0, np.float32)
+    float32[1, 2] = -1.0
+    assert np.shares_memory(prepare_radiance(float32), float32)
+    assert float32.min() == 0.0 and float32[1, 2].tolist() == [0.0, 0.0, 0.0]
+    expected = np.full((4, 8, 3), 2.0, np.float32)
+    expected[1, 2] = 0.0
+    float64 = np.where(expected == 0.0, -1.0, expected).astype(np.float64)
+    rgba = np.concatenate([float64, np.ones((4, 8, 1))], axis=2).astype(np.float32)
+    strided = np.repeat(float64.astype(np.float32), 2, axis=1)[:, ::2]
+    for pixels in (float64, rgba, strided):
+        before = pixels.copy()
+        radiance = prepare_radiance(pixels)
+        assert radiance.dtype == np.float32 and radiance.flags.c_contiguous
+        assert not np.shares_memory(radiance, pixels)
+        np.testing.assert_array_equal(radiance, expected)
+        np.testing.assert_array_equal(pixels, before)
+
+
+def test_any_light_at_all_is_enough_however_dim_and_however_much_ringing_outweighs_it():
+    """One pixel of 0.001 in a sky of -1 (negative ringing): the sum is negative, yet there is
+    light, and the negatives are clamped to 0."""
+    pixels = np.full((4, 8, 3), -1.0)
+    pixels[3, 7] = 0.001
+    radiance = prepare_radiance(pixels)
+    expected = np.zeros((4, 8, 3), np.float32)
+    expected[3, 7] = np.float32(0.001)
+    np.testing.assert_array_equal(radiance, expected)
+
+
+def test_a_large_image_is_cleaned_band_by_band_like_a_small_one():
+    """256 x 512 = 2 * BAND_PIXELS pixels, converted from float64 in several bands: every pixel as
+    NumPy's own clamp and cast give it, and a NaN in the last band found."""
+    values = np.random.default_rng(5).normal(size=(256, 512, 3))
+    np.testing.assert_array_equal(prepare_radiance(values), np.maximum(values, 0.0).astype(np.float32))
+    values[255, 511, 2] = np.nan
+    with pytest.raises(ProbeError, match="^probe: 1 pixel\\(s\\) are NaN or infinite$"):
+        prepare_radiance(values)
+
+
+def test_an_image_too_large_for_free_memory_is_refused_before_converting(monkeypatch):
+    """A float64 image is converted into a new 8 x 4 x 3 float32 array of 384 bytes: refused with 383 free."""
+    monkeypatch.setattr(probe, "free_memory_bytes", lambda: 383)
+    with pytest.raises(ProbeError) as error:
+        prepare_radiance(np.ones((4, 8, 3)), name="sky")
+    assert str(error.value) == ("sky: a 8x4 image needs 0.00 GiB of memory, more than is free; "
+                                "use a smaller image or free memory")
+    monkeypatch.setattr(probe, "free_memory_bytes", lambda: 384)
+    assert (prepare_radiance(np.ones((4, 8, 3))) == 1.0).all()
 
 
 @pytest.mark.parametrize("content, message", [
