@@ -168,8 +168,9 @@ def test_a_named_format_is_written_whatever_the_suffix(tmp_path, document):
 
 
 def test_unknown_and_unavailable_formats_are_refused_in_one_line(monkeypatch, tmp_path, document):
-    with pytest.raises(ProbeError, match="unknown light-list format 'fbx'"):
+    with pytest.raises(ProbeError) as error:
         chosen_format("lights.fbx", "fbx")
+    assert str(error.value) == "unknown light-list format 'fbx' (choose from json, usd, gltf)"
     monkeypatch.setitem(sys.modules, "pxr.UsdLux", None)  # as if pxr were not installed
     with pytest.raises(ProbeError, match=r"lights.usda: writing USD needs the pxr module .*pip install usd-core"):
         write_light_list(tmp_path / "lights.usda", document)

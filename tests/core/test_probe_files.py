@@ -264,11 +264,12 @@ def test_any_light_at_all_is_enough_however_dim_and_however_much_ringing_outweig
 
 
 def test_a_large_image_is_cleaned_band_by_band_like_a_small_one():
-    """256 x 512 = 2 * BAND_PIXELS pixels, converted from float64 in several bands: every pixel as
-    NumPy's own clamp and cast give it, and a NaN in the last band found."""
-    values = np.random.default_rng(5).normal(size=(256, 512, 3))
+    """544 x 1088 = 9.03 * BAND_PIXELS pixels (more bands than the 8 threads the core uses at most),
+    converted from float64: every pixel as NumPy's own clamp and cast give it, and a NaN in the
+    last band found."""
+    values = np.random.default_rng(5).normal(size=(544, 1088, 3))
     np.testing.assert_array_equal(prepare_radiance(values), np.maximum(values, 0.0).astype(np.float32))
-    values[255, 511, 2] = np.nan
+    values[543, 1087, 2] = np.nan
     with pytest.raises(ProbeError, match="^probe: 1 pixel\\(s\\) are NaN or infinite$"):
         prepare_radiance(values)
 
@@ -381,13 +382,24 @@ def test_exr_without_colour_or_missing_openexr_is_explained(tmp_path, monkeypatc
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork() on this system")
-def test_a_forked_child_reads_exr_after_its_parent_did(tmp_path):
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_forked_child_reads_exr_after_its_parent_did(tmp_path, threads):
     """A child forked after its parent read an EXR (as a multiprocessing or mutmut worker is) reads
     EXRs too, instead of waiting forever on the parent's OpenEXR threads, which it does not have
-    (or crashing, where the child itself drops that pool)."""
+    (or crashing, where the child itself drops that pool) - with one decoding thread or several."""
     path = tmp_path / "a.exr"
     write_exr(path, {"RGB": np.full((300, 40, 3), 2.0, np.float32)})  # two bands of rows
-    assert (read_probe_pixels(path) == 2.0).all()
+    before = thread_count()
+    try:
+        limit_threads(threads)
+        assert (read_probe_pixels(path) == 2.0).all()
+        assert_forked_child_reads(path)
+    finally:
+        limit_threads(before)
+
+
+def assert_forked_child_reads(path):
+    """Fork; the child reads ``path`` (all 2.0) within 30 s, and so does the parent after it."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # "this process is multi-threaded"
         child = os.fork()
@@ -407,6 +419,7 @@ def test_a_forked_child_reads_exr_after_its_parent_did(tmp_path):
     os.kill(child, signal.SIGKILL)
     os.waitpid(child, 0)
     pytest.fail("the forked child was still reading a 300 x 40 EXR after 30 s")
+
 
 def test_file_sha256_reads_the_whole_file_in_chunks(tmp_path):
     data = np.random.default_rng(3).integers(0, 256, 3 * (1 << 20) + 17, dtype=np.uint8).tobytes()
