@@ -238,16 +238,92 @@ def test_each_map_is_seen_through_its_own_lookup(first_rotation, second_rotation
         assert got == pytest.approx(expected, rel=0.03)  # resampled 16 rows onto 24: up to 2.0 % seen; a wrong turn is off by tens of %
 
 
-@pytest.mark.parametrize("source, constant, message", [
-    (MapSource(np.ones((4, 8, 3), np.float32), float("nan")), (0, 0, 0), "weight of probe 1.*positive finite"),
-    (MapSource(np.ones((4, 8, 3), np.float32), 0.0), (0, 0, 0), "weight of probe 1.*positive finite"),
-    (MapSource(np.ones((4, 8, 3), np.float32), -1.0), (0, 0, 0), "weight of probe 1"),
-    (MapSource(np.ones((4, 8, 3), np.float32), 1.0, np.full((3, 3), np.inf)), (0, 0, 0), "finite invertible"),
-    (MapSource(np.ones((4, 8, 3), np.float32), 1.0, np.zeros((3, 3))), (0, 0, 0), "finite invertible"),
-    (MapSource(np.ones((4, 8, 3), np.float32), 1.0, interpolation="Sharp"), (0, 0, 0), "unknown interpolation"),
-    (MapSource(np.ones((4, 8, 3), np.float32), 1.0), (float("inf"), 0, 0), "uniform colour"),
-    (MapSource(np.ones((4, 8, 3), np.float32), 1.0), (-1, 0, 0), "uniform colour"),
+def test_one_map_with_a_uniform_colour_is_the_map_plus_the_colour_in_its_own_frame():
+    # A quarter turn about z as a signed permutation: its inverse is exact, so the map is already on
+    # the grid in the frame and is added pixel for pixel, not resampled.
+    image = random_image(14, 8)
+    lookup = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    world = mix_world_maps([MapSource(image, 0.5, lookup, "Closest")], (0.1, 0.2, 0.3))
+    np.testing.assert_allclose(world.radiance, 0.5 * image + np.float32([0.1, 0.2, 0.3]), rtol=1e-6)
+    np.testing.assert_array_equal(world.lookup_matrix, lookup)
+    assert world.strength_scale == 1.0
+
+
+@pytest.mark.parametrize("shapes, grid", [
+    ([(4, 16), (8, 6), (6, 12)], (6, 12)),  # most pixels (72), though neither the tallest nor the widest
+    ([(4, 8), (8, 4)], (4, 8)),  # equal pixel counts: the first
+    ([(8, 4), (4, 8)], (8, 4)),
 ])
-def test_bad_maps_are_refused(source, constant, message):
-    with pytest.raises(ProbeError, match=message):
-        mix_world_maps([source, source], constant)
+def test_the_sum_is_sampled_on_the_grid_of_the_map_with_most_pixels(shapes, grid):
+    sources = [MapSource(np.full((height, width, 3), 0.5, np.float32), 1.0) for height, width in shapes]
+    world = mix_world_maps(sources)
+    assert world.radiance.shape == (*grid, 3) and world.radiance.dtype == np.float32
+    # each uniform map comes back uniform at the level that keeps its own sum L * dw on the grid
+    level = sum(exact_total(source.radiance)[0] for source in sources) / exact_total(np.ones((*grid, 1)))[0]
+    np.testing.assert_allclose(world.radiance, level, rtol=1e-5)
+
+
+@pytest.mark.parametrize("interpolation", INTERPOLATIONS)
+def test_a_resampled_map_is_looked_up_with_its_own_interpolation(interpolation):
+    # The first map sets the grid and the frame (its lookup is the identity, the lookups differ); the
+    # second is turned and smaller, so it is resampled: its 2 x 2 footprint means, taken brute force
+    # with its interpolation, scaled to its energy. Closest, Linear and Cubic differ by far more than 1e-5.
+    large, small = random_image(15, 6), random_image(16, 4)
+    turn = euler_xyz_matrix((23.0, 41.0, 7.0))
+    world = mix_world_maps([MapSource(large, 0.5), MapSource(small, 2.0, turn, interpolation)])
+    expected = 0.5 * large + 2.0 * brute_force_resample(small, turn, 12, 6, interpolation)
+    np.testing.assert_allclose(world.radiance, expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(world.lookup_matrix, np.eye(3))
+
+
+@pytest.mark.parametrize("two_maps", [False, True])
+def test_the_world_maps_lookup_is_float64_whatever_the_sources_type(two_maps):
+    # The lights are placed through it: a float32 lookup would place them to 1e-7 only.
+    lookup = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], np.float32)
+    sources = [MapSource(random_image(17, 4), 1.0, lookup)] * (2 if two_maps else 1)
+    world = mix_world_maps(sources)
+    assert world.lookup_matrix.dtype == np.float64
+    np.testing.assert_array_equal(world.lookup_matrix, lookup)
+
+
+def test_invertibility_is_judged_in_float64():
+    # A float32 lookup of uniform scale 1e-16 is invertible, though its determinant 1e-48 is 0 in float32.
+    image = random_image(18, 4)
+    world = mix_world_maps([MapSource(image, 1.0, np.eye(3, dtype=np.float32) * np.float32(1e-16))])
+    assert world.radiance is image  # a uniform scale moves no solid angle
+
+
+def test_weighted_maps_that_overflow_float32_are_refused():
+    image = np.full((4, 8, 3), 3e38, np.float32)  # twice 3e38 passes float32's 3.4e38
+    with pytest.raises(ProbeError) as error, np.errstate(over="ignore"):
+        mix_world_maps([MapSource(image, 1.0), MapSource(image, 1.0)])
+    assert str(error.value) == ("the weighted probes overflow (their radiance times their weight passes 3.4e38); "
+                                "use smaller weights")
+
+
+GOOD = MapSource(np.ones((4, 8, 3), np.float32), 1.0)
+
+
+@pytest.mark.parametrize("sources, constant, message", [
+    ([], (0, 0, 0), "no light probe to turn into lights"),
+    ([GOOD, MapSource(GOOD.radiance, float("nan"))], (0, 0, 0),
+     "the weight of probe 2 must be a positive finite number, got nan"),
+    ([MapSource(GOOD.radiance, 0.0), GOOD], (0, 0, 0), "the weight of probe 1 must be a positive finite number, got 0.0"),
+    ([GOOD, MapSource(GOOD.radiance, -1.0)], (0, 0, 0),
+     "the weight of probe 2 must be a positive finite number, got -1.0"),
+    ([GOOD, MapSource(GOOD.radiance, 1.0, np.full((3, 3), np.inf))], (0, 0, 0),
+     "the lookup matrix of probe 2 must be a finite invertible 3 x 3 matrix"),
+    ([MapSource(GOOD.radiance, 1.0, np.zeros((3, 3))), GOOD], (0, 0, 0),
+     "the lookup matrix of probe 1 must be a finite invertible 3 x 3 matrix"),
+    ([GOOD, MapSource(GOOD.radiance, 1.0, np.eye(2))], (0, 0, 0),
+     "the lookup matrix of probe 2 must be a finite invertible 3 x 3 matrix"),
+    ([GOOD, MapSource(GOOD.radiance, 1.0, interpolation="Sharp")], (0, 0, 0),
+     "unknown interpolation 'Sharp'; choose from Linear, Closest, Cubic, Smart"),
+    ([GOOD, GOOD], (float("inf"), 0, 0), "the uniform colour (inf, 0.0, 0.0) must be three finite non-negative numbers"),
+    ([GOOD, GOOD], (-1, 0, 0), "the uniform colour (-1.0, 0.0, 0.0) must be three finite non-negative numbers"),
+    ([GOOD], (1, 0), "the uniform colour (1.0, 0.0) must be three finite non-negative numbers"),
+])
+def test_bad_maps_are_refused(sources, constant, message):
+    with pytest.raises(ProbeError) as error:
+        mix_world_maps(sources, constant)
+    assert str(error.value) == message
