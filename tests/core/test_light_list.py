@@ -2,6 +2,7 @@
 
 import json
 import os
+from dataclasses import replace
 
 import pytest
 
@@ -120,3 +121,17 @@ def test_the_reader_takes_a_document_without_a_version_and_ignores_unknown_keys(
     del document["version"]
     path.write_text(json.dumps(document), encoding="utf-8")
     assert read_light_list(path) == document
+
+
+def test_a_light_set_reads_back_with_its_horizon_split_and_an_older_document_with_the_defaults():
+    split = LightSet(lights=[LIGHT], width=8, height=4, method="median-cut", strength_scale=1.0,
+                     rotation_euler_deg=(0.0, 0.0, 0.0), horizon_split=True)
+    assert light_set_from_document(light_list_document(split, "p", "s")) == split
+    # written before horizon splits and spread angles: no horizon split, spread 0
+    older = light_list_document(split, "p", "s")
+    del older["horizon_split"]
+    for light in older["lights"]:
+        del light["spread_angle"]
+    light_set = light_set_from_document(older)
+    assert light_set.horizon_split is False
+    assert light_set.lights == [replace(LIGHT, spread_angle=0.0)]
