@@ -33,13 +33,13 @@ def test_fibonacci_normals_are_unit_even_and_deterministic():
     np.testing.assert_array_equal(normals, fibonacci_normals(1000))
 
 
-def brute_force_cells(radiance):
-    """sum Y * dw * w over each cell of the 128 x 64 grid, pixel by pixel."""
+def brute_force_cells(radiance, grid_width=128, grid_height=64):
+    """sum Y * dw * w over each cell of the grid (128 x 64 unless told), pixel by pixel."""
     height, width = radiance.shape[:2]
     directions = direction_from_angles(row_polar_angles(height)[:, None], column_azimuths(width)[None, :])
     energy = luminance(radiance.astype(np.float64)) * row_solid_angles(height, width)[:, None]
-    row_edges = np.linspace(0, height, 65).round().astype(int)[:-1]
-    column_edges = np.linspace(0, width, 129).round().astype(int)[:-1]
+    row_edges = np.linspace(0, height, grid_height + 1).round().astype(int)[:-1]
+    column_edges = np.linspace(0, width, grid_width + 1).round().astype(int)[:-1]
     return np.add.reduceat(np.add.reduceat(energy[:, :, None] * directions, row_edges, axis=0),
                            column_edges, axis=1).reshape(-1, 3)
 
@@ -47,6 +47,13 @@ def brute_force_cells(radiance):
 def test_coarse_cells_hold_the_exact_sums_of_their_pixels():
     radiance = np.random.default_rng(5).random((200, 400, 3)).astype(np.float32) ** 8
     np.testing.assert_allclose(coarse_direction_sums(radiance), brute_force_cells(radiance), rtol=1e-9, atol=1e-15)
+
+
+def test_coarse_cells_on_a_grid_of_any_size_hold_the_exact_sums_of_their_pixels():
+    radiance = np.random.default_rng(7).random((30, 50, 3)).astype(np.float32) ** 4
+    got = coarse_direction_sums(radiance, 7, 5)  # 7 columns x 5 rows of cells
+    assert got.shape == (35, 3)
+    np.testing.assert_allclose(got, brute_force_cells(radiance, 7, 5), rtol=1e-9, atol=1e-15)
 
 
 @pytest.mark.parametrize("method", METHODS)
