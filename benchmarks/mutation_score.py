@@ -49,6 +49,11 @@ def main():
         if not (arguments.resume or arguments.retest):
             shutil.rmtree(REPO / "mutants", ignore_errors=True)
         names = unexplained_survivors() if arguments.retest else []
+        if arguments.retest:
+            # mutmut links tests to the functions they call once, and afterwards only for new test
+            # names: a changed test (one that no longer skips without ../shared, say) would still be
+            # missing from the functions it now reaches. Linking all tests again takes a minute.
+            (REPO / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
         environment = dict(os.environ, MEDIAN_CUT_LIGHTS_NO_SHARED="1", HYPOTHESIS_PROFILE="mutation")
         subprocess.run([str(mutmut), "run", "--max-children", str(arguments.max_children), *names], env=environment,
                        stdout=subprocess.DEVNULL, check=False)
@@ -75,6 +80,8 @@ def report():
         print("no results in mutants/: run without --report first")
         return 1
     equivalents = load_equivalents()
+    untested = [name for name, code in results.items() if code is None]
+    results = {name: code for name, code in results.items() if code is not None}
     killed = [name for name, code in results.items() if code in KILLED]
     survivors = [name for name, code in results.items() if code not in KILLED]
     explained, unexplained = [], []
@@ -84,14 +91,16 @@ def report():
         (explained if reason and results[name] == 0 else unexplained).append((name, diff, reason))
     judged = len(results) - len(explained)
     score = len(killed) / judged if judged else 1.0
-    print(f"addon/core: {len(results)} mutants, {len(killed)} killed, {len(explained)} equivalent, "
+    print(f"addon/core: {len(results)} mutants tested, {len(killed)} killed, {len(explained)} equivalent, "
           f"{len(unexplained)} other survivors")
     print(f"mutation score {score:.1%} of the {judged} non-equivalent mutants (target {TARGET:.0%})")
+    if untested:
+        print(f"INCOMPLETE: {len(untested)} mutants not tested yet (--resume tests them), left out of the score")
     for name, diff, reason in explained:
         print(f"  equivalent  {name}: {mutated_line(diff)}  -- {reason}")
     for name, diff, _ in unexplained:
         print(f"\nSURVIVED ({status(results[name])}) {name}\n{diff}")
-    return 0 if score >= TARGET else 1
+    return 0 if score >= TARGET and not untested else 1
 
 
 def load_equivalents():
