@@ -404,6 +404,7 @@ def assert_forked_child_reads(path):
         warnings.simplefilter("ignore", DeprecationWarning)  # "this process is multi-threaded"
         child = os.fork()
     if child == 0:
+        signal.alarm(60)  # a child that hangs ends itself, even where nothing is left to kill it
         try:
             os._exit(0 if (read_probe_pixels(path) == 2.0).all() else 1)
         finally:
