@@ -1,6 +1,6 @@
 """Mutation score of addon/core: how many deliberately broken copies of the core its tests catch.
 
-    .venv/bin/python benchmarks/mutation_score.py            # a fresh run: about 30-60 min on 2 busy cores
+    .venv/bin/python benchmarks/mutation_score.py            # a fresh run: about 30 min on 2 busy cores
     .venv/bin/python benchmarks/mutation_score.py --resume   # go on from an interrupted run
     .venv/bin/python benchmarks/mutation_score.py --retest   # after changing tests: rerun the other survivors
     .venv/bin/python benchmarks/mutation_score.py --report   # only print the last run's score
