@@ -38,3 +38,13 @@ def shared_probe():
         return path
 
     return find
+
+
+@pytest.fixture
+def thread_limit():
+    """core.parallel.limit_threads for one test: the core's thread count is put back after it."""
+    from addon.core.parallel import limit_threads, thread_count
+
+    before = thread_count()
+    yield limit_threads
+    limit_threads(before)

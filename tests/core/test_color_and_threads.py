@@ -5,7 +5,7 @@ import threading
 import numpy as np
 
 from addon.core.color import luminance
-from addon.core.parallel import bands, in_threads, limit_threads, thread_count
+from addon.core.parallel import bands, in_threads, thread_count
 
 
 def test_luminance_is_rec709_and_keeps_the_images_precision():
@@ -33,28 +33,20 @@ def test_in_threads_keeps_the_order():
     assert in_threads(str, [5]) == ["5"]
 
 
-def test_a_thread_limit_of_one_runs_everything_in_the_callers_thread():
+def test_a_thread_limit_of_one_runs_everything_in_the_callers_thread(thread_limit):
     """A cluster worker's share: limit_threads(1) keeps the work off any pool, and bands() follows it."""
-    before = thread_count()
-    try:
-        limit_threads(1)
-        assert thread_count() == 1 and bands(10) == [slice(0, 10)]
-        assert set(in_threads(lambda _: threading.get_ident(), range(6))) == {threading.get_ident()}
-        limit_threads(3)
-        assert thread_count() == 3 and len(bands(9)) == 3
-        limit_threads(0)
-        assert thread_count() == 1
-    finally:
-        limit_threads(before)
+    thread_limit(1)
+    assert thread_count() == 1 and bands(10) == [slice(0, 10)]
+    assert set(in_threads(lambda _: threading.get_ident(), range(6))) == {threading.get_ident()}
+    thread_limit(3)
+    assert thread_count() == 3 and len(bands(9)) == 3
+    thread_limit(0)
+    assert thread_count() == 1
 
 
-def test_two_items_run_at_once_on_two_threads():
+def test_two_items_run_at_once_on_two_threads(thread_limit):
     """Each call waits for the other at a barrier: run one after the other, the first would wait
     in vain (and the barrier break after 10 s)."""
-    before = thread_count()
-    try:
-        limit_threads(2)
-        barrier = threading.Barrier(2, timeout=10.0)
-        assert in_threads(lambda item: (barrier.wait(), item)[1], ["a", "b"]) == ["a", "b"]
-    finally:
-        limit_threads(before)
+    thread_limit(2)
+    barrier = threading.Barrier(2, timeout=10.0)
+    assert in_threads(lambda item: (barrier.wait(), item)[1], ["a", "b"]) == ["a", "b"]

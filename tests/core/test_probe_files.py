@@ -11,7 +11,6 @@ import pytest
 
 from addon.core import probe
 from addon.core.probe import ProbeError, prepare_radiance
-from addon.core.parallel import limit_threads, thread_count
 from addon.core.probe_file import file_sha256, read_probe_pixels
 
 
@@ -64,17 +63,13 @@ def test_an_exr_data_window_away_from_the_origin_is_read_whole(tmp_path):
     np.testing.assert_array_equal(read_probe_pixels(tmp_path / "window.exr"), pixels)
 
 
-def test_exr_is_decoded_on_as_many_threads_as_the_core_may_use(tmp_path):
+def test_exr_is_decoded_on_as_many_threads_as_the_core_may_use(tmp_path, thread_limit):
     path = tmp_path / "a.exr"
     write_exr(path, {"RGB": np.ones((4, 8, 3), np.float32)})
-    before = thread_count()
-    try:
-        for count in (3, 1):
-            limit_threads(count)
-            read_probe_pixels(path)
-            assert OpenEXR.global_thread_count() == count
-    finally:
-        limit_threads(before)
+    for count in (3, 1):
+        thread_limit(count)
+        read_probe_pixels(path)
+        assert OpenEXR.global_thread_count() == count
 
 
 def test_running_out_of_memory_while_decoding_an_exr_is_one_line(tmp_path, monkeypatch):
@@ -383,19 +378,15 @@ def test_exr_without_colour_or_missing_openexr_is_explained(tmp_path, monkeypatc
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork() on this system")
 @pytest.mark.parametrize("threads", [1, 2])
-def test_a_forked_child_reads_exr_after_its_parent_did(tmp_path, threads):
+def test_a_forked_child_reads_exr_after_its_parent_did(tmp_path, thread_limit, threads):
     """A child forked after its parent read an EXR (as a multiprocessing or mutmut worker is) reads
     EXRs too, instead of waiting forever on the parent's OpenEXR threads, which it does not have
     (or crashing, where the child itself drops that pool) - with one decoding thread or several."""
     path = tmp_path / "a.exr"
     write_exr(path, {"RGB": np.full((300, 40, 3), 2.0, np.float32)})  # two bands of rows
-    before = thread_count()
-    try:
-        limit_threads(threads)
-        assert (read_probe_pixels(path) == 2.0).all()
-        assert_forked_child_reads(path)
-    finally:
-        limit_threads(before)
+    thread_limit(threads)
+    assert (read_probe_pixels(path) == 2.0).all()
+    assert_forked_child_reads(path)
 
 
 def assert_forked_child_reads(path):
