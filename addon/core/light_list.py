@@ -48,6 +48,7 @@ def _light_entry(light, angle):
             "sun_strength": sun_strength(light.strength, angle),
             "region": list(light.region), "centroid_px": list(light.centroid_px)}
 
+
 def read_earlier_json(path):
     """The JSON document (any JSON value, null included) an earlier run left at ``path``, a ledger
     it resumes from; ValueError, its message the whole line, where the file cannot be read."""

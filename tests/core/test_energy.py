@@ -4,13 +4,7 @@ import numpy as np
 
 from addon.core.energy import CHUNK_PIXELS, EnergyMap
 
-
-def expected_energy(radiance):
-    """Rec. 709 luminance times the pixel's solid angle (2 pi / W) (pi / H) sin(theta), in float64."""
-    height, width = radiance.shape[:2]
-    luminance = radiance.astype(np.float64) @ np.array([0.2126, 0.7152, 0.0722])
-    theta = np.pi * (np.arange(height) + 0.5) / height
-    return luminance * ((2.0 * np.pi / width) * (np.pi / height) * np.sin(theta))[:, None]
+from . import oracles
 
 
 def test_weighted_profiles_of_a_region_many_chunks_tall_are_its_pixel_sums():
@@ -20,7 +14,7 @@ def test_weighted_profiles_of_a_region_many_chunks_tall_are_its_pixel_sums():
     assert CHUNK_PIXELS // width == 4
     radiance = np.random.default_rng(7).uniform(0.0, 10.0, (height, width, 3)).astype(np.float32)
     energy_map = EnergyMap(radiance)
-    np.testing.assert_allclose(energy_map.energy, expected_energy(radiance), rtol=1e-6)
+    np.testing.assert_allclose(energy_map.energy, oracles.pixel_energy(radiance), rtol=1e-6)
     energy = energy_map.energy.astype(np.float64)
     x0, y0, x1, y1 = 3, 1, width, height
     row_weights = np.stack([np.ones(height), np.arange(height) + 1.0, (np.arange(height) - 5.5) ** 2])

@@ -12,6 +12,7 @@ from addon.core.probe import ProbeError
 from addon.core.sphere import euler_xyz_matrix
 from addon.core.world_mix import INTERPOLATIONS, MapSource, mix_world_maps, resample, sample_lat_long
 
+from . import oracles
 from .invariants import exact_total
 
 angles = st.floats(-180.0, 180.0, allow_nan=False)
@@ -108,9 +109,7 @@ def brute_force_resample(radiance, lookup_matrix, width, height, interpolation):
         for j in range(width):
             for theta, row_weight in zip(thetas, row_weights):
                 for t in range(2):
-                    phi = math.pi - 2 * math.pi * (j + (t + 0.5) / 2) / width
-                    direction = np.array([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi),
-                                          math.cos(theta)])
+                    direction = oracles.direction(theta, math.pi - 2 * math.pi * (j + (t + 0.5) / 2) / width)
                     result[i, j] += row_weight / 2 * cycles_texel_lookup(radiance, lookup_matrix @ direction,
                                                                          interpolation)
     wanted, got = exact_total(radiance), exact_total(result)
