@@ -6,9 +6,10 @@
 Steps: download the OpenEXR wheels (the installed OpenEXR version) for Python 3.11
 (Blender 4.2-5.0) and 3.13 (Blender 5.1+) on linux-x64, windows-x64, macos-arm64 and
 macos-x64 into addon/wheels/ (a git-ignored cache, reused when present); copy addon/ to
-build/extension/ with a manifest that lists those wheels; build the zip there with
-Blender's own blender_ext.py (shipped inside the bpy wheel, run under this Python) and
-validate the result. Prints the path of the zip.
+build/extension/ with a manifest that lists those wheels; build the zip there with Blender's
+own blender_ext.py (shipped inside the bpy wheel, run under this Python), which keeps only
+__init__.py, core/ and blender/ (the manifest's paths_exclude_pattern: the commands and
+comparisons run from the repository), and validate the result. Prints the path of the zip.
 """
 
 import argparse

@@ -16,6 +16,7 @@ import socket
 import sys
 import tempfile
 
+from .arguments import positive_int
 from .core.output_file import write_bytes_atomically
 
 ADDON_FOLDER = os.path.dirname(os.path.abspath(__file__))
@@ -30,9 +31,7 @@ class ClusterError(Exception):
 
 
 def add_cluster_options(parser, task, tasks):
-    """--workers N | --scheduler ADDRESS: the Dask cluster that does the work (README, "On a cluster")."""
-    from .comparison.options import positive_int
-
+    """--workers N | --scheduler ADDRESS: the Dask cluster that does the work (docs/comparisons.md)."""
     cluster = parser.add_mutually_exclusive_group()
     cluster.add_argument("--workers", type=positive_int, metavar="N",
                          help=f"start a local Dask cluster of N worker processes, each making one {task} at a time "
@@ -109,7 +108,7 @@ def identities(client, identify):
         return client.run(identify)
     except Exception as error:
         raise ClusterError(f"a worker cannot work for this run ({type(error).__name__}: {error}); start the workers "
-                           "from the project's folder and environment (README, 'On a cluster')") from None
+                           "from the project's folder and environment (docs/comparisons.md, 'On a cluster')") from None
 
 
 def require_one(found, name, what, client_value, fix):

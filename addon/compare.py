@@ -35,12 +35,13 @@ def main():
 
     import addon
     from addon.cluster import ClusterError
-    from addon.comparison.runner import OutFolderError, run
+    from addon.comparison.runner import run
+    from addon.ledger import LedgerError
 
     addon.register()
     try:
         return run(options)
-    except (OutFolderError, ClusterError) as error:
+    except (LedgerError, ClusterError) as error:
         print(f"compare: error: {error}", file=sys.stderr)
         return 2
     finally:

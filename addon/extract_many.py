@@ -13,35 +13,79 @@ the cluster; the client alone writes DIR.
 
 import contextlib
 import csv
+import dataclasses
 import io
 import os
 import socket
 import sys
 import tempfile
 import time
-from types import SimpleNamespace
 
+from . import cluster
+from .arguments import OneLineParser, positive_int
 from .core.color import luminance
-from .core.light_formats import FORMATS, write_light_list
-from .core.light_list import read_earlier_json, write_json_atomically
+from .core.light_formats import FORMATS, unavailable_reason, write_light_list
 from .core.output_file import write_bytes_atomically
 from .core.overlay import overlay_png_pixels
 from .core.parallel import limit_threads, thread_count
+from .core.pipeline import ExtractionOptions, probe_file_lights
 from .core.png import png_bytes
 from .core.probe import ProbeError
 from .core.probe_file import file_sha256
+from .extract import add_extraction_options
+from .ledger import Ledger, LedgerError
+
+PROG = "python -m addon extract-many"
+HELP = "a light list for every probe under a folder, resumably, on a Dask cluster if asked"
 
 PROBE_SUFFIXES = (".exr", ".hdr", ".pic")
 SUMMARY_JSON, SUMMARY_CSV = "summary.json", "summary.csv"
 LEDGER_FORMAT = "median-cut-lights-library"
-EXTRACTION_SETTINGS = ("count", "method", "rotation", "strength", "horizon_split", "sun_angle", "angle_scale",
-                       "force_aspect")
 CSV_COLUMNS = ("probe", "status", "width", "height", "lights", "irradiance_error_rms", "irradiance_error_max",
                "total_irradiance", "total_r", "total_g", "total_b", "seconds", "output", "overlay", "sha256", "error")
 
 
 class LibraryError(Exception):
-    """FOLDER or DIR cannot be used as asked; the message is the whole line shown (exit 2)."""
+    """FOLDER cannot be used as asked; the message is the whole line shown (exit 2)."""
+
+
+def build_parser(prog=PROG):
+    parser = OneLineParser(
+        prog=prog,
+        description="Split every .exr, .hdr and .pic probe under FOLDER into N lights and write each light list to "
+                    "DIR under the probe's relative path, with DIR/summary.csv and DIR/summary.json: each probe's "
+                    "irradiance error, total irradiance and time. Probes done before with the same file and "
+                    "settings are skipped; bad probes are listed and the rest go on (exit status 1 if any).",
+        epilog=f"Example: {PROG} ../shared/hdri -n 64 --out out/library --workers 2")
+    parser.add_argument("folder", metavar="FOLDER", help="the folder to search (with its subfolders) for probes")
+    parser.add_argument("-n", "--count", type=positive_int, default=64,
+                        help="number of lights per probe, 1 to the probe's pixel count (default 64)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="the folder for the light lists and summaries")
+    parser.add_argument("--format", choices=sorted(FORMATS), default="json",
+                        help="light-list JSON (default), USD (.usda, needs usd-core) or glTF (.gltf)")
+    parser.add_argument("--overlay", action="store_true", help="also write each probe's regions as NAME-regions.png")
+    parser.add_argument("--force", action="store_true", help="extract every probe again, whatever DIR holds")
+    add_extraction_options(parser)
+    cluster.add_cluster_options(parser, "probe", "probes")
+    return parser
+
+
+def main(argv=None, prog=PROG):
+    """Bad options, folders or clusters: one line and exit 2, as argparse's own mistakes."""
+    arguments = build_parser(prog).parse_args(argv)
+    try:
+        problem = cluster.cluster_option_problem(arguments) or format_problem(arguments.format)
+        if problem:
+            raise cluster.ClusterError(problem)
+        return run(arguments)
+    except (cluster.ClusterError, LibraryError, LedgerError) as error:
+        print(f"{prog}: error: {error}", file=sys.stderr)
+        return 2
+
+
+def format_problem(key):
+    reason = unavailable_reason(key)
+    return f"--format {key}: {reason}" if reason else None
 
 
 def find_probes(folder):
@@ -66,10 +110,15 @@ def output_stems(probes):
 
 def settings_of(arguments):
     """What an output depends on besides its probe: a probe is made again when any of it changes."""
-    settings = {name: getattr(arguments, name) for name in EXTRACTION_SETTINGS}
+    settings = dataclasses.asdict(ExtractionOptions.of(arguments))
     settings["rotation"] = list(settings["rotation"])
     settings.update(format=arguments.format, overlay=arguments.overlay)
     return settings
+
+
+def is_summary(document):
+    return (isinstance(document, dict) and document.get("format") == LEDGER_FORMAT
+            and isinstance(document.get("probes"), list))
 
 
 class Library:
@@ -77,23 +126,17 @@ class Library:
 
     def __init__(self, out, folder, settings):
         self.out, self.folder, self.settings = out, folder, settings
-        self.path = os.path.join(out, SUMMARY_JSON)
+        self.ledger = Ledger(out, SUMMARY_JSON, "extract-many run")
+        self.path = self.ledger.path
         self.entries = {}  # probe (relative path): entry
 
     def load(self, force):
-        if force or not os.path.isfile(self.path):
+        previous = self.ledger.earlier(force, is_summary, "a summary of extract-many")
+        if previous is None:
             return
-        try:
-            previous = read_earlier_json(self.path)
-        except ValueError as error:
-            raise LibraryError(str(error)) from None
-        if not (isinstance(previous, dict) and previous.get("format") == LEDGER_FORMAT
-                and isinstance(previous.get("probes"), list)):
-            raise LibraryError(f"{self.path} is not a summary of extract-many; pass --force to replace it or "
-                               "choose another --out")
         if previous.get("folder") != self.folder:
-            raise LibraryError(f"{self.out} holds the light lists of {previous.get('folder')}; choose another --out "
-                               "or pass --force")
+            raise LedgerError(f"{self.out} holds the light lists of {previous.get('folder')}; choose another --out "
+                              "or pass --force")
         self.entries = {entry["probe"]: entry for entry in previous["probes"]}
 
     def done(self, probe, sha256):
@@ -111,8 +154,8 @@ class Library:
         """Keep ``entry`` and rewrite both summaries, listing the probes of ``probes`` in their order."""
         self.entries[entry["probe"]] = entry
         entries = [self.entries[probe] for probe in probes if probe in self.entries]
-        write_json_atomically(self.path, {"format": LEDGER_FORMAT, "version": 1, "folder": self.folder,
-                                          "settings": self.settings, "probes": entries})
+        self.ledger.write({"format": LEDGER_FORMAT, "version": 1, "folder": self.folder, "settings": self.settings,
+                           "probes": entries})
         table = io.StringIO()
         writer = csv.writer(table, lineterminator="\n")
         writer.writerow(CSV_COLUMNS)
@@ -133,11 +176,8 @@ def csv_row(entry):
 def extract_probe(read_path, recorded_path, sha256, settings):
     """The light list of one probe (read from ``read_path``, recorded as ``recorded_path``) and its overlay
     PNG's bytes; ProbeError when it is not a usable probe. Runs on a worker too."""
-    from .cli import extract_document
-
     start = time.perf_counter()
-    options = SimpleNamespace(**{name: settings[name] for name in EXTRACTION_SETTINGS})
-    made = extract_document([read_path], [1.0], options, recorded=[(recorded_path, sha256)])
+    made = probe_file_lights([read_path], [1.0], ExtractionOptions.of(settings), recorded=[(recorded_path, sha256)])
     overlay = png_bytes(overlay_png_pixels(made.radiance, made.light_set)) if settings["overlay"] else None
     return {"document": made.document, "overlay": overlay, "warning": made.warning,
             "seconds": {**made.seconds, "total": time.perf_counter() - start}}
@@ -165,30 +205,25 @@ def new_entry(probe, path, sha256, settings):
     return {"probe": probe, "path": path, "sha256": sha256, "settings": settings, "lights": None, "overlay": None,
             "width": None, "height": None, "count": None, "irradiance_error": None, "total_rgb": None,
             "total_irradiance": None, "seconds": None, "read_seconds": None, "extract_seconds": None,
-            "irradiance_seconds": None, "error": None, "bad_probe": False}
+            "error": None, "bad_probe": False}
 
 
 def run(arguments, stream=sys.stderr):
     """Extract every probe under FOLDER that is not done yet; 0 when every probe has its light list, else 1.
-    LibraryError for a FOLDER or DIR that cannot be used, ClusterError for a cluster that cannot."""
-    from .comparison.folder_lock import FolderInUse, FolderLock
-
+    LibraryError for a FOLDER that cannot be used, LedgerError for a DIR, ClusterError for a cluster."""
     folder, out = os.path.abspath(arguments.folder), os.path.abspath(arguments.out)
     if not os.path.isdir(folder):
         raise LibraryError(f"{arguments.folder}: no such folder")
+    library = Library(out, folder, settings_of(arguments))
     try:
-        os.makedirs(out, exist_ok=True)
-        with FolderLock(out, "extract-many run"):
-            return run_in_locked_folder(arguments, folder, out, stream)
-    except FolderInUse as error:
-        raise LibraryError(str(error)) from None
+        with library.ledger.held():
+            return run_in_locked_folder(arguments, library, stream)
     except OSError as error:
-        raise LibraryError(f"--out: cannot write to {out} ({error.strerror or error})") from None
+        raise LedgerError(f"--out: cannot write to {out} ({error.strerror or error})") from None
 
 
-def run_in_locked_folder(arguments, folder, out, stream):
-    settings = settings_of(arguments)
-    library = Library(out, folder, settings)
+def run_in_locked_folder(arguments, library, stream):
+    folder, out, settings = library.folder, library.out, library.settings
     library.load(arguments.force)
     probes = find_probes(folder)
     if not probes:
@@ -252,8 +287,7 @@ def store(out, stem, suffix, light_format, result):
             "height": document["source"]["height"], "count": document["count"],
             "irradiance_error": document["irradiance_error"], "total_rgb": document["total_rgb"],
             "total_irradiance": float(luminance(document["total_rgb"])), "seconds": round(seconds["total"], 4),
-            "read_seconds": round(seconds["read"], 4), "extract_seconds": round(seconds["extract"], 4),
-            "irradiance_seconds": round(seconds["irradiance"], 4)}
+            "read_seconds": round(seconds["read"], 4), "extract_seconds": round(seconds["extract"], 4)}
 
 
 def remove_outputs(out, entry):
@@ -279,8 +313,6 @@ def extract_here(todo, folder, hashes, settings, finished):
 @contextlib.contextmanager
 def cluster_of(arguments, stream):
     """The Dask client of --workers or --scheduler, its workers checked to run this client's code."""
-    from . import cluster
-
     with cluster.connected(arguments.workers, arguments.scheduler) as client:
         found = cluster.identities(client, cluster.worker_basics)
         cluster.require_one(found, "code", "add-on code", cluster.code_version(),
@@ -291,8 +323,6 @@ def cluster_of(arguments, stream):
 
 def extract_on_cluster(client, todo, folder, hashes, settings, finished):
     """Each probe of ``todo`` one task on the cluster."""
-    from . import cluster
-
     inputs = cluster.Inputs(client)
     threads = cluster.thread_shares(cluster.identities(client, cluster.worker_basics))
 

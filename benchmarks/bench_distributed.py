@@ -13,7 +13,7 @@ extract-many the lat-long probes of ../shared/hdri (23 found; the angular one an
              target: --workers 2 at least 1.7x faster than --workers 1
 
 Every run writes into a fresh folder under --out. Wall-clock times on a shared machine are noisy:
-the load average is printed before and after each part; rerun on an idle machine for the README.
+the load average is printed before and after each part; rerun on an idle machine for docs/measurements.md.
 """
 
 import argparse

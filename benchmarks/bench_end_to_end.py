@@ -181,7 +181,6 @@ def operator_report(probe, count, method):
     import bpy
 
     import addon
-    from addon.blender.properties import CORE_METHODS
 
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     addon.register()
@@ -192,11 +191,10 @@ def operator_report(probe, count, method):
     texture = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
     texture.image = bpy.data.images.load(probe)
     world.node_tree.links.new(texture.outputs["Color"], world.node_tree.nodes["Background"].inputs["Color"])
-    option = next(key for key, value in CORE_METHODS.items() if value == method)
     runs = []
     for _ in range(2):
         started = time.perf_counter()
-        if bpy.ops.world.median_cut_lights(count=count, method=option) != {"FINISHED"}:
+        if bpy.ops.world.median_cut_lights(count=count, method=method) != {"FINISHED"}:
             sys.exit("the operator failed")
         runs.append(time.perf_counter() - started)
     return {"first": runs[0], "second": runs[1]}
@@ -217,7 +215,7 @@ def benchmark_probe(width, fmt):
 def write_benchmark_probe(path, width, fmt):
     import numpy as np
 
-    from addon.cli import bundled_probe
+    from addon.extract import bundled_probe
     from addon.core.probe import prepare_radiance
     from addon.core.probe_file import read_probe_pixels
 

@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from addon.cli import bundled_probe  # noqa: E402
+from addon.extract import bundled_probe  # noqa: E402
 from addon.core.extract import METHODS, extract_lights  # noqa: E402
 from addon.core.irradiance import ProbeIrradiance, irradiance_error  # noqa: E402
 from addon.core.probe import prepare_radiance  # noqa: E402

@@ -31,23 +31,24 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import bpy  # noqa: E402
 
 import addon  # noqa: E402
-from addon.comparison import scene as blender_scene  # noqa: E402
+from addon.blender import scene_render  # noqa: E402
 from addon.comparison.metrics import error_metrics  # noqa: E402
-from addon.comparison.options import DEFAULT_SCENE, DIFFUSE_ALBEDO  # noqa: E402
+from addon.comparison.model import DIFFUSE_ALBEDO  # noqa: E402
+from addon.comparison.options import DEFAULT_SCENE  # noqa: E402
 from addon.core.probe_file import read_exr  # noqa: E402
 
 
 def render(probe, count, light_tree, samples, percent, folder, name):
     """Seconds and linear pixels of one render of the diffuse course scene."""
-    scene = blender_scene.open_scene(DEFAULT_SCENE)
-    blender_scene.set_probe(scene, probe, (0.0, 0.0, 0.0))
-    blender_scene.make_materials_diffuse(scene, DIFFUSE_ALBEDO)
-    blender_scene.configure_render(scene, "CYCLES", samples, percent)
+    scene = scene_render.open_scene(DEFAULT_SCENE)
+    scene_render.set_probe(scene, probe, (0.0, 0.0, 0.0))
+    scene_render.make_materials_diffuse(scene, DIFFUSE_ALBEDO)
+    scene_render.configure_render(scene, "CYCLES", samples, percent)
     if count:
-        blender_scene.add_lamps(scene, count, "median-cut", False, "HARD", None, keep_glossy=False)
+        scene_render.add_lamps(scene, count, "median-cut", False, "hard", None, keep_glossy=False)
     scene.cycles.use_light_tree = light_tree
     path = os.path.join(folder, f"{name}.exr")
-    seconds = blender_scene.render_exr(scene, path)
+    seconds = scene_render.render_exr(scene, path)
     return seconds, read_exr(path)[:, :, :3].astype(np.float64)
 
 

@@ -20,7 +20,7 @@ def draw_panel(layout, context):
     column.prop(settings, "horizon_split")
     column.prop(settings, "shadow_softness")
     row = column.row()
-    row.active = settings.shadow_softness != "HARD"
+    row.active = settings.shadow_softness != "hard"
     row.prop(settings, "angle_scale")
     column.prop(settings, "hide_world_lighting")
     row = column.row()

@@ -1,8 +1,17 @@
 """The constellation options: one definition shared by the Create Lights operator (the
-scripting contract) and the scene settings that the panels show and pass to it."""
+scripting contract) and the scene settings that the panels show and pass to it. The method
+and shadow names are the core's own (core.extract.METHODS, core.lights.SUN_ANGLE_RULES)."""
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
+
+from ..core.extract import METHODS
+from ..core.lights import SUN_ANGLE_RULES
+
+
+def _enum_items(table):
+    """EnumProperty items of one of the core's tables of names: (name, label, description)."""
+    return [(name, entry.label, entry.description) for name, entry in table.items()]
 
 
 def light_options():
@@ -13,10 +22,7 @@ def light_options():
             description="Number of sun lamps, from 1 to the world image's pixel count "
                         "(any integer; powers of two split the image most evenly)"),
         "method": EnumProperty(
-            name="Method", default="MEDIAN_CUT",
-            items=[("MEDIAN_CUT", "Median Cut", "Debevec 2006: every cut halves a region's energy"),
-                   ("VARIANCE", "Variance", "Viriyothai & Debevec 2009: every cut minimises the halves' "
-                    "energy-weighted spread; usually a lower irradiance error, about 2-3x slower")],
+            name="Method", default="median-cut", items=_enum_items(METHODS),
             description="How the HDRI is split into one region per lamp"),
         "horizon_split": BoolProperty(
             name="Split at Horizon", default=False,
@@ -24,15 +30,7 @@ def light_options():
                         "at once (a lamp straddling it shines from near or below the ground). Needs a Mapping "
                         "rotation about Z only; otherwise the lamps are made without the split and a warning says so"),
         "shadow_softness": EnumProperty(
-            name="Shadows", default="HARD",
-            items=[("HARD", "Hard", "Every sun has angle 0: sharp shadows, as in Debevec's paper"),
-                   ("REGION", "Region Size",
-                    "Every sun's angle is the angular diameter of the part of the sky it stands for "
-                    "(times Angle Scale): softer shadows"),
-                   ("SPREAD", "Energy Spread",
-                    "Every sun's angle is the cone its part of the sky's light is spread over (the cone of the same "
-                    "energy-weighted mean cosine, times Angle Scale): soft where the light is diffuse, sharp where it "
-                    "comes from a small bright source")],
+            name="Shadows", default="hard", items=_enum_items(SUN_ANGLE_RULES),
             description="How soft the suns' shadows are"),
         "angle_scale": FloatProperty(
             name="Angle Scale", default=1.0, min=0.0, soft_max=2.0,
@@ -41,7 +39,7 @@ def light_options():
             name="Cycles Light Sampling", default="AUTOMATIC",
             items=[("AUTOMATIC", "Automatic",
                     "Light Tree while the world still lights reflections or most of the light comes from below "
-                    "the horizon, otherwise Uniform: what measured best for each (README)"),
+                    "the horizon, otherwise Uniform: what measured best for each (docs/comparisons.md)"),
                    ("LIGHT_TREE", "Light Tree",
                     "Cycles' light tree on (Blender's default): it weighs every sun and the world by power and "
                     "orientation, so a world that lights reflections gets its share of the light samples"),
@@ -68,8 +66,6 @@ def light_options():
 
 
 LIGHT_OPTION_NAMES = tuple(light_options())
-CORE_METHODS = {"MEDIAN_CUT": "median-cut", "VARIANCE": "variance"}  # the method option -> extract_lights
-SUN_ANGLE_RULES = {"HARD": "hard", "REGION": "region", "SPREAD": "spread"}  # shadow_softness -> core.lights.sun_angle
 
 
 class MedianCutLightsSettings(bpy.types.PropertyGroup):

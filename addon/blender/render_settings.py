@@ -11,7 +11,7 @@ shadow resolution scale and which suns cast shadows follow core.eevee_shadows' b
 
 Cycles: the light tree (on by default) weighs every sun and the world by power and orientation;
 off, every light is picked as often, and the time per sample no longer grows with the number of
-suns. Which pays is core.light_sampling's (README, "Cycles' light sampling").
+suns. Which pays is core.light_sampling's (docs/comparisons.md, "Cycles' light sampling").
 """
 
 import json

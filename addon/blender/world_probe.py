@@ -175,7 +175,7 @@ def branches_note(branches):
     return f" (lighting follows {'; '.join(branches)})" if branches else ""
 
 
-def read_probe_pixels(image):
+def read_world_image(image):
     """ProbePixels of ``image``: an EXR on disk through OpenEXR, anything else (packed,
     generated, .hdr, 8-bit) through ``image.pixels`` as Blender decodes it for rendering."""
     if image.source not in ("FILE", "GENERATED"):

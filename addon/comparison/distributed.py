@@ -1,6 +1,6 @@
 """The comparison's renders on a Dask cluster: ``compare.py --workers N`` or ``--scheduler ADDRESS``.
 
-Each variant is one task. A worker renders it in its render process (render_step.serve: its own
+Each variant is one task. A worker renders it in its render process (render_process.py: its own
 bpy, Cycles threads set to the worker's share of its machine's cores) from copies of the scene and
 the probe that it got through the cluster, and returns the EXR's bytes, the lamps' light list and
 timings. The client alone writes them into --out and records the entry in results.json as each
@@ -22,7 +22,8 @@ import time
 from .. import cluster
 from ..core.light_list import write_json_atomically
 from ..core.output_file import write_bytes_atomically
-from . import render_step
+from . import pipe
+from .model import new_entry, output_stem
 
 RENDER_RETRIES = 1  # a render process that died (Blender crashed) is started again and the task tried once more
 SAME_ENVIRONMENT = "start every worker and this client from one environment and checkout"
@@ -33,7 +34,7 @@ class RenderProcessDied(Exception):
 
 
 class RenderProcess:
-    """A worker's child process with its own bpy, rendering one job at a time (render_step.serve)."""
+    """A worker's child process with its own bpy, rendering one job at a time (render_process.py)."""
 
     def __init__(self):
         path = os.environ.get("PYTHONPATH")
@@ -42,20 +43,20 @@ class RenderProcess:
             log = sys.stdout.fileno()  # Blender's log goes where a sequential run's goes
         except (AttributeError, OSError, ValueError):
             log = None
-        self.process = subprocess.Popen([sys.executable, "-m", "addon.comparison.render_step", "--serve"],
+        self.process = subprocess.Popen([sys.executable, "-m", "addon.comparison.render_process"],
                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log,
                                         env=environment, cwd=cluster.REPO_ROOT)
         self.blender = self.receive()["blender"]
 
     def receive(self):
         try:
-            return render_step.receive(self.process.stdout)
+            return pipe.receive(self.process.stdout)
         except EOFError:
             raise RenderProcessDied(f"the render process ended (exit status {self.process.wait()})") from None
 
     def render(self, job):
         try:
-            render_step.send(self.process.stdin, job)
+            pipe.send(self.process.stdin, job)
         except OSError:
             raise RenderProcessDied(f"the render process ended (exit status {self.process.wait()})") from None
         return self.receive()
@@ -83,8 +84,8 @@ def worker_identity():
 
 
 def render_task(job, scene_data, probe_data):
-    """Runs on a worker: one variant (a dict: the worker has no bpy, and runner.Variant comes with it); what
-    render_step.render_job returns, and where and how it was made."""
+    """Runs on a worker: one variant rendered by this worker's render process from local copies of the
+    scene and the probe; what render_step.render_job returns, and where and how it was made."""
     global _render_process
     import distributed
 
@@ -102,8 +103,9 @@ def render_task(job, scene_data, probe_data):
                            f"Blender {job['expected']['blender']} with {job['expected']['code']}; {SAME_ENVIRONMENT}"}
     variant = job["variant"]
     try:
-        result = process.render({**job["settings"], "variant": {**variant, "probe": probe}, "probe": variant["probe"],
-                                 "scene": scene, "threads": threads})
+        result = process.render({"variant": dataclasses.replace(variant, probe=probe), "probe": variant.probe,
+                                 "settings": dataclasses.replace(job["settings"], scene=scene),
+                                 "label": job["label"], "threads": threads})
     except RenderProcessDied:
         _render_process = None
         raise
@@ -112,20 +114,16 @@ def render_task(job, scene_data, probe_data):
     return {**result, "cluster": where}
 
 
-def render_on_cluster(todo, options, ledger, labels, progress, resolution, stream):
-    """Make the ``todo`` variants on the cluster of --workers or --scheduler, recording each in ``ledger``
-    and ``progress`` as it ends. ClusterError when the cluster cannot be used. (Workers import this module
-    without bpy, which only their render processes load.)"""
-    import bpy
-
-    from .runner import new_entry, output_stem
-
+def render_on_cluster(todo, settings, options, results, labels, progress, resolution, blender, stream):
+    """Make the ``todo`` variants (with RenderSettings ``settings``) on the cluster of --workers or
+    --scheduler, recording each in ``results`` and ``progress`` as it ends; ``blender`` is this
+    client's Blender version, which every worker must run. ClusterError when the cluster cannot be used."""
     with cluster.connected(options.workers, options.scheduler) as client:
         found = cluster.identities(client, worker_identity)
-        blender = cluster.require_one(found, "blender", "Blender", bpy.app.version_string, SAME_ENVIRONMENT)
+        blender = cluster.require_one(found, "blender", "Blender", blender, SAME_ENVIRONMENT)
         code = cluster.require_one(found, "code", "add-on code", cluster.code_version(), SAME_ENVIRONMENT)
         threads = cluster.thread_shares(found)
-        ledger.settings.update(blender=blender, cluster={"scheduler": options.scheduler or "local",
+        results.settings.update(blender=blender, cluster={"scheduler": options.scheduler or "local",
                                                          "workers": len(found), "threads": threads})
         shown = ", ".join(f"{count} on {host}" for host, count in threads.items())
         print(f"on {len(found)} Dask worker(s) ({options.scheduler or 'a local cluster'}) with Blender {blender}; "
@@ -133,13 +131,11 @@ def render_on_cluster(todo, options, ledger, labels, progress, resolution, strea
         progress.parallel = len(found)
         inputs = cluster.Inputs(client)
         remaining = list(todo)
-        settings = {"rotation": list(options.rotation), "materials": options.materials,
-                    "resolution_percent": options.resolution_percent}
 
         def submit(variant):
-            scene_name, scene_sha256, scene_data = inputs.use(options.scene)
+            scene_name, scene_sha256, scene_data = inputs.use(settings.scene)
             probe_name, probe_sha256, probe_data = inputs.use(variant.probe)
-            job = {"variant": dataclasses.asdict(variant), "settings": {**settings, "label": labels[variant.probe]},
+            job = {"variant": variant, "settings": settings, "label": labels[variant.probe],
                    "scene": (scene_name, scene_sha256), "probe": (probe_name, probe_sha256), "threads": threads,
                    "expected": {"blender": blender, "code": code}}
             stem = os.path.basename(output_stem(variant, labels[variant.probe]))
@@ -148,7 +144,7 @@ def render_on_cluster(todo, options, ledger, labels, progress, resolution, strea
                                  retries=RENDER_RETRIES)
 
         def finished(variant, future):
-            inputs.done(options.scene)
+            inputs.done(settings.scene)
             inputs.done(variant.probe)
             entry = new_entry(variant, resolution)
             if future.status == "finished":
@@ -162,7 +158,7 @@ def render_on_cluster(todo, options, ledger, labels, progress, resolution, strea
             else:  # the task itself failed: its workers died (KilledWorker), or the cluster went away
                 error = future.exception()
                 entry["error"] = f"{type(error).__name__}: {error}"
-            ledger.record(entry)
+            results.record(entry)
             remaining.remove(variant)
             seconds = entry["render_seconds"] or (entry.get("cluster") or {}).get("task_seconds") or 0.0
             progress.report(len(todo) - len(remaining) - 1, variant, seconds, entry["error"], remaining)

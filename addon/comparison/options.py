@@ -10,20 +10,13 @@ import os
 import sys
 import tempfile
 
+from ..arguments import OneLineParser, angle_scale, choice_of, percent, positive_int
 from ..cluster import add_cluster_options, cluster_option_problem
 from ..core.probe import ProbeError
 from ..core.probe_file import read_probe_pixels
+from .model import (DEFAULT_ANGLE_SCALE, DEFAULT_HORIZON_SPLIT, DEFAULT_SHADOWS, DIFFUSE_ALBEDO, ENGINES,
+                    HORIZON_SPLITS, LAMP_METHODS, MATERIALS, REFLECTIONS, SHADOWS)
 
-ENGINES = ("CYCLES", "EEVEE")
-LAMP_METHODS = ("median-cut", "variance")  # the add-on's ways of splitting the probe into regions
-SHADOW_SOFTNESS = ("HARD", "REGION", "SPREAD")  # the add-on's sun angles: 0, the region's or its light's cone
-DEFAULT_SHADOW_SOFTNESS = "HARD"  # the add-on's default (addon/blender/properties.py)
-DEFAULT_ANGLE_SCALE = 1.0
-REFLECTIONS = ("world", "lamps")  # glossy rays see the world HDRI (lamps light diffuse only), or only the lamps
-HORIZON_SPLITS = {"yes": True, "no": False}
-DEFAULT_HORIZON_SPLIT = "no"  # the add-on's default
-MATERIALS = ("scene", "diffuse")
-DIFFUSE_ALBEDO = 0.7  # --materials diffuse: every material a grey Lambertian of the course's matte albedo
 DEFAULT_PROBES = ("forest.exr", "sunset.exr")  # bundled with every Blender: runs on a fresh machine
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DEFAULT_SCENE = os.path.join(REPO_ROOT, "blend_scenes", "course_scene.blend")
@@ -49,9 +42,9 @@ the same command again only rebuilds the metrics, pictures and page. Failed rend
 retried. A render that fails is recorded in results.json and the page, the run goes on, and
 the exit status is then 1 (2 for bad options).
 
-Hard against region-size shadows: every --shadow-softness, and for REGION every --angle-scales,
+Hard against region-size shadows: every --shadow-softness, and for region every --angle-scales,
 is a row of lamp renders of its own (about 3 minutes on 2 CPU cores):
-  python addon/compare.py --counts 16 64 256 --shadow-softness HARD REGION --angle-scales 1 0.5 \\
+  python addon/compare.py --counts 16 64 256 --shadow-softness hard region --angle-scales 1 0.5 \\
       --samples 64 --world-samples 16 --reference-samples 2048 --resolution-percent 25 \\
       --out out/compare-shadows
 
@@ -73,44 +66,7 @@ class OptionError(Exception):
     """A bad option; the message is the whole line shown to the user."""
 
 
-class OneLineParser(argparse.ArgumentParser):
-    """argparse that reports a mistake in one line instead of usage plus message."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def positive_int(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is less than 1")
-    return value
-
-
-def percent(text):
-    value = positive_int(text)
-    if value > 100:
-        raise argparse.ArgumentTypeError(f"{value} is more than 100")
-    return value
-
-
-def angle_scale(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text} is not a positive number (for angle 0 use HARD shadows)")
-    return value
-
-
-def engine_name(text):
-    if text.upper() not in ENGINES:
-        raise argparse.ArgumentTypeError(f"unknown engine {text!r} (supported: {', '.join(ENGINES)})")
-    return text.upper()
+engine_name = choice_of(ENGINES, "engine")
 
 
 class SingleEngine(argparse.Action):
@@ -168,15 +124,15 @@ def build_parser():
                         help="whether the probe is cut along the world's horizon before the lamps' regions are "
                              "made (yes, no, or both as rows of their own; default: the add-on's, "
                              f"{DEFAULT_HORIZON_SPLIT}); needs a --rotation about Z only")
-    parser.add_argument("--shadow-softness", nargs="+", choices=SHADOW_SOFTNESS, default=[DEFAULT_SHADOW_SOFTNESS],
-                        type=str.upper, metavar="SHADOWS",
-                        help="the lamps' shadows, each a row of lamp renders per --lamp-methods: HARD (angle 0, "
-                             "as in Debevec's paper), REGION (each sun as wide as its part of the sky) and/or "
-                             "SPREAD (each sun as wide as the cone its part of the sky's light is spread over), "
-                             f"the last two times each --angle-scales (default: {DEFAULT_SHADOW_SOFTNESS})")
+    parser.add_argument("--shadow-softness", nargs="+", type=choice_of(SHADOWS, "shadow rule"),
+                        default=[DEFAULT_SHADOWS], metavar="SHADOWS",
+                        help="the lamps' shadows, each a row of lamp renders per --lamp-methods: hard (angle 0, "
+                             "as in Debevec's paper), region (each sun as wide as its part of the sky) and/or "
+                             "spread (each sun as wide as the cone its part of the sky's light is spread over), "
+                             f"the last two times each --angle-scales (any case; default: {DEFAULT_SHADOWS})")
     parser.add_argument("--angle-scales", nargs="+", type=angle_scale, metavar="S",
-                        help="factors on the REGION and SPREAD suns' angles, one row of lamp renders each "
-                             f"(default: {DEFAULT_ANGLE_SCALE:g}; HARD shadows have none)")
+                        help="factors on the region and spread suns' angles, one row of lamp renders each "
+                             f"(default: {DEFAULT_ANGLE_SCALE:g}; hard shadows have none)")
     parser.add_argument("--reflections", nargs="+", choices=REFLECTIONS, default=["world"],
                         help="what glossy surfaces reflect in the lamp renders, each a row of its own: world (the "
                              "world HDRI, as the add-on's World in Reflections; the lamps then light diffuse "
@@ -232,12 +188,12 @@ def check_options(options, default_probe_folder):
         raise OptionError(f"--rotation: {' '.join(f'{a:g}' for a in options.rotation)} is not three finite angles")
     options.counts = sorted(set(options.counts))
     options.lamp_methods = [m for m in LAMP_METHODS if m in options.lamp_methods]
-    options.shadow_softness = [s for s in SHADOW_SOFTNESS if s in options.shadow_softness]
+    options.shadow_softness = [s for s in SHADOWS if s in options.shadow_softness]
     if options.angle_scales is None:
         options.angle_scales = [DEFAULT_ANGLE_SCALE]
-    elif options.shadow_softness == ["HARD"]:
-        raise OptionError("--angle-scales: only REGION and SPREAD shadows have an angle to scale "
-                          "(add --shadow-softness REGION or SPREAD)")
+    elif options.shadow_softness == ["hard"]:
+        raise OptionError("--angle-scales: only region and spread shadows have an angle to scale "
+                          "(add --shadow-softness region or spread)")
     options.engines = [e for e in ENGINES if e in options.engines]
     options.reflections = [r for r in REFLECTIONS if r in options.reflections]
     options.horizon_split = [HORIZON_SPLITS[h] for h in HORIZON_SPLITS if h in options.horizon_split]
@@ -248,20 +204,6 @@ def check_options(options, default_probe_folder):
     problem = cluster_option_problem(options)
     if problem:
         raise OptionError(problem)
-
-
-def lamp_shadows(options):
-    """The (shadow_softness, angle_scale) of each row of lamp renders: HARD has no scale, REGION and SPREAD
-    one per --angle-scales, widest first."""
-    shadows = []
-    for softness in options.shadow_softness:
-        shadows += [(softness, None)] if softness == "HARD" else [(softness, scale) for scale in options.angle_scales]
-    return shadows
-
-
-def shadow_label(softness, scale):
-    """"hard", "region ×0.5" or "spread ×1", as the page, the plots and the progress lines name a row's shadows."""
-    return "hard" if softness == "HARD" else f"{softness.lower()} ×{scale:g}"
 
 
 def check_writable_folder(folder):

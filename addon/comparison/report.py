@@ -2,37 +2,106 @@
 
 Pictures are the PNGs next to it in --out (referenced by relative path, so the folder is the
 unit to copy); plots are inline SVG drawn here, so the page depends on nothing but a browser.
+
+The page is report.html beside this file, filled in by string.Template (Blender's Python has no
+template library) from the fragments below. Every value is escaped on its way into a template, by
+``escaped`` alone; only what a template here produced (Markup) goes in as it is.
 """
 
-import datetime
 import html
 import math
 import os
+from string import Template
 
-from ..core.light_list import write_bytes_atomically
+from ..core.extract import METHODS
+from ..core.output_file import write_bytes_atomically
 from .imaging import ERROR_DECADES, VIRIDIS
-from .options import ENGINES, LAMP_METHODS, REFLECTIONS, SHADOW_SOFTNESS, shadow_label
+from .model import ENGINES, n_of, regions_key, regions_order, render_name, row_name, row_of, row_order, rows_of
 
 PAGE = "index.html"
-SPLIT_NAMES = {"median-cut": "Median-cut", "variance": "Variance-cut"}
-ENGINE_NAMES = {"CYCLES": "Cycles", "EEVEE": "EEVEE"}
+PAGE_TEMPLATE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "report.html")
 WORLD_COLORS = {"CYCLES": "#1f77b4", "EEVEE": "#17becf"}
 LAMP_COLORS = ("#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#7f7f7f", "#aec7e8")
+NO_VALUE = "–"  # an en dash: a table cell with nothing to show, or the reference's N
 
-STYLE = """
-body { font: 14px/1.4 system-ui, sans-serif; margin: 1.5em; color: #222; max-width: 110em; }
-h1 { font-size: 1.6em; } h2 { margin-top: 2em; border-bottom: 1px solid #ccc; }
-table { border-collapse: collapse; margin: 0.5em 0 1.5em; }
-th, td { border: 1px solid #ddd; padding: 0.25em 0.5em; text-align: right; vertical-align: top; }
-th { background: #f4f4f4; } td.text, th.text { text-align: left; } table.results td:first-child { white-space: nowrap; }
-table.grid { width: 100%; table-layout: fixed; } table.grid td { text-align: center; }
-table.grid img { width: 100%; display: block; }
-table.grid th.text { width: 9em; } table.grid th.group { text-align: left; background: #e8eef6; } figure { margin: 0; } figcaption { font-size: 0.85em; color: #555; }
-.overlays { display: flex; flex-wrap: wrap; gap: 0.75em; } .overlays figure { width: 24%; min-width: 14em; }
-.overlays img { width: 100%; image-rendering: pixelated; }
-.failed { color: #b00; font-weight: bold; } .plots { display: flex; flex-wrap: wrap; gap: 1.5em; }
-.note { color: #555; max-width: 60em; }
-"""
+FAILED = Template('<span class="failed">$text</span>')
+FAILED_PARAGRAPH = Template('<p class="failed">$text</p>')
+NOTE = Template('<p class="note">$text</p>')
+HEADER_CELL = Template("<th>$text</th>")
+DATA_CELL = Template("<td>$content</td>")
+
+PROBE_SECTION = Template("""<h2 id="$label">$name</h2>
+<p class="note">$path$size; all pictures of this probe share one exposure (&times;$exposure).</p>
+$overlays$overlay_error
+$grid
+$table
+<div class="plots">
+$plots
+</div>""")
+PROBE_SIZE = Template(", ${width}&times;${height}")
+OVERLAYS = Template('<h3>$method regions$horizon and lamp positions</h3><div class="overlays">\n$figures\n</div>\n')
+OVERLAY_FIGURE = Template('<figure><img src="$path" alt="$regions regions for $count lamps">'
+                          "<figcaption>$count regions; green crosses mark the lamps</figcaption></figure>")
+
+GRID = Template("""<h3>Renders and their error against the reference</h3>
+<table class="grid"><tr><th class="text">method</th>$columns</tr>
+$rows
+</table>""")
+GRID_REFERENCE_ROW = Template('<tr><th class="text">reference<br>Cycles, $samples spp</th>'
+                              '<td colspan="$span" style="text-align:left">'
+                              '<div style="width:45%">$cell</div></td></tr>')
+GRID_ENGINE_ROW = Template('<tr><th class="text group" colspan="$span">$engine</th></tr>')
+GRID_ROW = Template('<tr><th class="text">$name$samples</th>$cells</tr>')
+GRID_SAMPLES = Template("<br>$samples $unit")
+RENDER_FIGURE = Template('<figure><img src="$image" alt="$caption">$error_image<figcaption>$caption &middot; '
+                         '<a href="$exr">EXR</a>$light_list</figcaption></figure>')
+ERROR_IMAGE = Template('<img src="$path" alt="error of $caption">')
+LIGHT_LIST_LINK = Template(' &middot; <a href="$path">light list</a>')
+
+RESULTS_TABLE = Template("""<h3>Times and errors</h3>
+<table class="results"><tr><th class="text">method</th>$headers<th class="text">status</th></tr>
+$rows
+</table>""")
+RESULTS_ROW = Template('<tr><td class="text">$name</td>$cells<td class="text">$status</td></tr>')
+
+PLOT = Template('<svg xmlns="http://www.w3.org/2000/svg" width="$width" height="$height" role="img" '
+                'aria-label="$y_label against $x_label" style="font: 11px sans-serif">'
+                '<rect x="$left" y="$top" width="$frame_width" height="$frame_height" fill="none" stroke="#888"/>'
+                '<text x="$left" y="$title_y" style="font-weight: bold">$title</text>$ticks'
+                '<text x="$x_label_x" y="$x_label_y" text-anchor="middle">$x_label</text>'
+                '<text transform="translate(14 $y_label_y) rotate(-90)" text-anchor="middle">$y_label</text>'
+                "$series</svg>")
+X_TICK = Template('<line x1="$x" x2="$x" y1="$top" y2="$bottom" stroke="#eee"/>'
+                  '<text x="$x" y="$label_y" text-anchor="middle">$label</text>')
+Y_TICK = Template('<line x1="$left" x2="$right" y1="$y" y2="$y" stroke="#eee"/>'
+                  '<text x="$label_x" y="$label_y" text-anchor="end">$label</text>')
+DASHED = Template(' stroke-dasharray="5 3"')
+SERIES_LINE = Template('<polyline points="$points" fill="none" stroke="$color" stroke-width="2"$dash/>')
+MARKER = Template('<circle cx="$x" cy="$y" r="3.5" fill="$color"><title>$name: $x_value, $y_value</title></circle>')
+LEGEND_ENTRY = Template('<line x1="$x" x2="$line_end" y1="$line_y" y2="$line_y" stroke="$color" stroke-width="2"$dash/>'
+                        '<text x="$text_x" y="$y">$name</text>')
+
+SCALE_STOP = Template('<stop offset="$offset" stop-color="rgb($red,$green,$blue)"/>')
+SCALE_LABEL = Template('<text x="$x" y="44" text-anchor="middle">$percent%</text>')
+
+
+class Markup(str):
+    """HTML that a template here produced: it goes into another template as it is."""
+
+
+def escaped(value):
+    """The page's one escape: any value as HTML text (quotes too, for attributes), Markup as it is."""
+    return value if isinstance(value, Markup) else Markup(html.escape(str(value), quote=True))
+
+
+def render(template, **values):
+    """``template`` filled in, every value escaped (see escaped): only Markup can add markup."""
+    return Markup(template.substitute({name: escaped(value) for name, value in values.items()}))
+
+
+def joined(fragments, separator=""):
+    """Fragments one after the other, each (and the separator) escaped like any value."""
+    return Markup(escaped(separator).join(escaped(fragment) for fragment in fragments))
 
 
 def write_page(out, document):
@@ -41,126 +110,50 @@ def write_page(out, document):
 
 
 def page(document):
+    """The page of a results.json document: the same document, the same page (its date is the run's)."""
+    with open(PAGE_TEMPLATE, encoding="utf-8") as stream:
+        template = Template(stream.read())
     settings = document["settings"]
     renders = document["renders"]
     width, height = settings["resolution"]
-    rotation = " ".join(f"{angle:g}" for angle in settings["rotation"])
-    failed = [e for e in renders if e["error"]]
-    parts = [
-        "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-        "<title>Median Cut Lights: world HDRI against lamp constellations</title>",
-        f"<style>{STYLE}</style></head><body>",
-        "<h1>World HDRI against median-cut lamp constellations</h1>",
-        f'<p class="note">Scene {esc(os.path.basename(document["scene"]))}'
-        f"{', every material a grey diffuse one' if settings.get('materials') == 'diffuse' else ''}, rendered "
-        f"with {esc(' and '.join(ENGINE_NAMES[e] for e in settings.get('engines', ['CYCLES'])))}, "
-        f"{width}&times;{height} pixels, probe rotation {esc(rotation)}&deg;, "
-        f"Blender {esc(settings['blender'])}, {settings['cpu_count']} CPU threads ({esc(settings['machine'])}); "
-        f"page written {datetime.datetime.now().strftime('%Y-%m-%d %H:%M')}. Every render uses seed 0, no "
-        "denoising and no adaptive sampling (EEVEE has no seed: it is deterministic). Errors are measured "
-        "against each probe's reference, a world-lit Cycles render with many samples, whatever the engine of "
-        "the render. <em>N</em> is the number of samples per pixel for Cycles' world HDRI and the number of "
-        "sun lamps for the lamp constellations. Lamp rows are named by their engine, how the probe was split "
-        "(median-cut or variance, <em>horizon</em> where it was cut at the horizon first) and their shadows: "
-        "<em>hard</em> suns have angle 0, <em>region &times;s</em> suns are s times as wide as the part of the "
-        "sky each stands for, <em>spread &times;s</em> suns s times as wide as the cone its light is spread "
-        "over. Lamps light diffuse surfaces and reflections see the world HDRI (the add-on's World in "
-        "Reflections) unless the row says <em>lamps only</em>: then the world is seen by the camera alone.</p>",
-    ]
-    if failed:
-        parts.append(f'<p class="failed">{len(failed)} render(s) failed: see the tables below.</p>')
-    parts.append(error_legend())
+    failed = sum(1 for e in renders if e["error"])
     colors = row_colors(renders)
-    for probe in document["probes"]:
-        entries = [e for e in renders if e["probe"] == probe["path"]]
-        parts += probe_section(probe, entries, colors)
-    parts.append("</body></html>")
-    return "\n".join(parts) + "\n"
+    sections = [probe_section(probe, [e for e in renders if e["probe"] == probe["path"]], colors)
+                for probe in document["probes"]]
+    return render(
+        template, scene=os.path.basename(document["scene"]),
+        materials=", every material a grey diffuse one" if settings.get("materials") == "diffuse" else "",
+        engines=" and ".join(ENGINES[e] for e in settings.get("engines", ["CYCLES"])), width=width, height=height,
+        rotation=" ".join(f"{angle:g}" for angle in settings["rotation"]), blender=settings["blender"],
+        cpu_count=settings["cpu_count"], machine=settings["machine"], date=document.get("date", "an unknown date"),
+        failures=render(FAILED_PARAGRAPH, text=f"{failed} render(s) failed: see the tables below.") if failed else "",
+        **error_scale(), probes=joined(sections, "\n"))
 
 
 def probe_section(probe, entries, colors):
     name = probe.get("name") or os.path.basename(probe["path"])  # as much of the path as tells probes apart
-    size = f", {probe['width']}&times;{probe['height']}" if "width" in probe else ""
-    parts = [f'<h2 id="{esc(probe["label"])}">{esc(name)}</h2>',
-             f'<p class="note">{esc(probe["path"])}{size}; all pictures of this probe share one exposure '
-             f"(&times;{probe['exposure']:.4g}).</p>"]
-    for regions, overlays in sorted(probe["overlays"].items(), key=lambda item: regions_order(item[0])):
+    overlays = []
+    for regions, figures in sorted(probe["overlays"].items(), key=lambda item: regions_order(item[0])):
         split, _, horizon = regions.partition("+")
-        parts.append(f'<h3>{SPLIT_NAMES[split]} regions{" cut at the horizon first" if horizon else ""} and lamp '
-                     'positions</h3><div class="overlays">')
-        for count, path in sorted(overlays.items(), key=lambda item: int(item[0])):
-            parts.append(f'<figure><img src="{esc(path)}" alt="{esc(regions)} regions for {count} lamps">'
-                         f"<figcaption>{count} regions; green crosses mark the lamps</figcaption></figure>")
-        parts.append("</div>")
-    if probe.get("overlay_error"):
-        parts.append(f'<p class="failed">No region overlay: {esc(probe["overlay_error"])}</p>')
-    parts += image_grid(entries)
-    parts += results_table(entries)
-    parts.append('<div class="plots">')
-    parts.append(plot(series_of(entries, "n", colors), "N (samples per pixel or lamps)", "relative MSE",
-                      f"{name}: error against N", x_ticks_at_data=True))
-    parts.append(plot(series_of(entries, "seconds", colors), "render time (s)", "relative MSE",
-                      f"{name}: error against render time"))
-    parts.append(plot(time_series(entries, colors), "N (samples per pixel or lamps)", "render time (s)",
-                      f"{name}: time per frame against N", x_ticks_at_data=True))
-    parts.append(plot(irradiance_series(entries, colors), "N (lamps)", "irradiance error",
-                      f"{name}: irradiance error against N", x_ticks_at_data=True))
-    parts.append("</div>")
-    return parts
-
-
-def n_of(entry):
-    return entry["count"] if entry["method"] == "lamps" else entry["samples"]
-
-
-def row_of(entry):
-    """("reference",), (engine, "world") or for lamps (engine, "lamps", split, horizon_split, shadow_softness,
-    angle_scale, reflections): ("EEVEE", "lamps", "median-cut", False, "REGION", 0.5, "world")."""
-    if entry["method"] == "lamps":
-        return (entry["engine"], "lamps", entry["split"], entry["horizon_split"], entry["shadow_softness"],
-                entry["angle_scale"], entry["reflections"])
-    if entry["method"] == "world":
-        return entry["engine"], "world"
-    return ("reference",)
-
-
-def row_order(row):
-    """The reference; then per engine its world HDRI, then its lamps by way of placing them, without the
-    horizon split first, hard before region before spread, widest first, world reflections first."""
-    if row == ("reference",):
-        return (0,)
-    if row[1] == "world":
-        return (1, ENGINES.index(row[0]), 0)
-    engine, _, split, horizon, softness, scale, reflections = row
-    return (1, ENGINES.index(engine), 1, LAMP_METHODS.index(split), bool(horizon), SHADOW_SOFTNESS.index(softness),
-            -(scale or 0.0), REFLECTIONS.index(reflections))
-
-
-def rows_of(entries):
-    return sorted({row_of(e) for e in entries}, key=row_order)
-
-
-def regions_key(entry):
-    """The lamps' regions of a lamp entry, shared by its engine, shadow and reflection rows:
-    "median-cut", or "median-cut+horizon" where the probe was cut at the horizon first."""
-    return entry["split"] + ("+horizon" if entry["horizon_split"] else "")
-
-
-def regions_order(key):
-    split, _, horizon = key.partition("+")
-    return LAMP_METHODS.index(split), bool(horizon)
-
-
-def row_name(row):
-    """"reference", "Cycles world HDRI", "EEVEE median-cut, hard", "Cycles variance, horizon, region ×0.5,
-    lamps only"."""
-    if row == ("reference",):
-        return "reference"
-    if row[1] == "world":
-        return f"{ENGINE_NAMES[row[0]]} world HDRI"
-    engine, _, split, horizon, softness, scale, reflections = row
-    return (f"{ENGINE_NAMES[engine]} {split}{', horizon' if horizon else ''}, {shadow_label(softness, scale)}"
-            + (", lamps only" if reflections == "lamps" else ""))
+        overlays.append(render(
+            OVERLAYS, method=METHODS[split].label, horizon=" cut at the horizon first" if horizon else "",
+            figures=joined((render(OVERLAY_FIGURE, path=path, regions=regions, count=count)
+                            for count, path in sorted(figures.items(), key=lambda item: int(item[0]))), "\n")))
+    overlay_error = probe.get("overlay_error")
+    plots = [plot(series_of(entries, "n", colors), "N (samples per pixel or lamps)", "relative MSE",
+                  f"{name}: error against N", x_ticks_at_data=True),
+             plot(series_of(entries, "seconds", colors), "render time (s)", "relative MSE",
+                  f"{name}: error against render time"),
+             plot(time_series(entries, colors), "N (samples per pixel or lamps)", "render time (s)",
+                  f"{name}: time per frame against N", x_ticks_at_data=True),
+             plot(irradiance_series(entries, colors), "N (lamps)", "irradiance error",
+                  f"{name}: irradiance error against N", x_ticks_at_data=True)]
+    return render(
+        PROBE_SECTION, label=probe["label"], name=name, path=probe["path"],
+        size=render(PROBE_SIZE, width=probe["width"], height=probe["height"]) if "width" in probe else "",
+        exposure=f"{probe['exposure']:.4g}", overlays=joined(overlays),
+        overlay_error=render(FAILED_PARAGRAPH, text=f"No region overlay: {overlay_error}") if overlay_error else "",
+        grid=image_grid(entries), table=results_table(entries), plots=joined(plots, "\n"))
 
 
 def row_colors(entries):
@@ -180,72 +173,53 @@ def engine_groups(entries):
 
 def image_grid(entries):
     columns = sorted({n_of(e) for e in entries if e["method"] != "reference"})
-    header = "".join(f"<th>N = {n}</th>" for n in columns)
     span = max(len(columns), 1) + 1
-    rows = ["<h3>Renders and their error against the reference</h3>",
-            f'<table class="grid"><tr><th class="text">method</th>{header}</tr>']
-    for entry in (e for e in entries if e["method"] == "reference"):
-        rows.append(f'<tr><th class="text">reference<br>Cycles, {entry["samples"]} spp</th>'
-                    f'<td colspan="{span - 1}" style="text-align:left">'
-                    f'<div style="width:45%">{cell(entry)}</div></td></tr>')
+    rows = [render(GRID_REFERENCE_ROW, samples=entry["samples"], span=span - 1, cell=cell(entry))
+            for entry in entries if entry["method"] == "reference"]
     for engine, engine_rows in engine_groups(entries):
-        rows.append(f'<tr><th class="text group" colspan="{span}">{ENGINE_NAMES[engine]}</th></tr>')
+        rows.append(render(GRID_ENGINE_ROW, span=span, engine=ENGINES[engine]))
         for row in engine_rows:
             by_n = {n_of(e): e for e in entries if row_of(e) == row}
             samples = next(iter(by_n.values()))["samples"]
-            label = esc(row_name(row)) + ("" if row[1:] == ("world",) and engine == "CYCLES"
-                                          else f"<br>{samples} {'spp' if engine == 'CYCLES' else 'samples'}")
-            cells = "".join(f"<td>{cell(by_n[n]) if n in by_n else ''}</td>" for n in columns)
-            rows.append(f'<tr><th class="text">{label}</th>{cells}</tr>')
-    rows.append("</table>")
-    return rows
+            shown_samples = "" if row[1:] == ("world",) and engine == "CYCLES" else render(
+                GRID_SAMPLES, samples=samples, unit="spp" if engine == "CYCLES" else "samples")
+            cells = joined(render(DATA_CELL, content=cell(by_n[n]) if n in by_n else "") for n in columns)
+            rows.append(render(GRID_ROW, name=row_name(row), samples=shown_samples, cells=cells))
+    return render(GRID, columns=joined(render(HEADER_CELL, text=f"N = {n}") for n in columns), rows=joined(rows, "\n"))
 
 
 def cell(entry):
     if entry["error"]:
-        return f'<span class="failed">failed: {esc(entry["error"])}</span>'
-    what = f"{ENGINE_NAMES[entry['engine']]}, "
-    if entry["method"] == "lamps":
-        what += (f"{entry['count']} {entry['split']}{' horizon-split' if entry['horizon_split'] else ''} lamps, "
-                 f"{shadow_label(entry['shadow_softness'], entry['angle_scale'])}, "
-                 + ("lamps only, " if entry["reflections"] == "lamps" else ""))
-    caption = f"{what}{entry['samples']} {'spp' if entry['engine'] == 'CYCLES' else 'samples'}, " \
-              f"{entry['render_seconds']:.1f} s"
+        return render(FAILED, text=f"failed: {entry['error']}")
+    caption = f"{render_name(entry)}, {entry['render_seconds']:.1f} s"
     if entry["rel_mse"] is not None:
         caption += f", relMSE {entry['rel_mse']:.3g}"
-    parts = [f'<figure><img src="{esc(entry["image"])}" alt="{esc(caption)}">']
-    if entry["error_image"]:
-        parts.append(f'<img src="{esc(entry["error_image"])}" alt="error of {esc(caption)}">')
-    links = [f'<a href="{esc(entry["exr"])}">EXR</a>']
-    if entry.get("lights"):
-        links.append(f'<a href="{esc(entry["lights"])}">light list</a>')
-    parts.append(f"<figcaption>{esc(caption)} &middot; {' &middot; '.join(links)}</figcaption></figure>")
-    return "".join(parts)
+    return render(RENDER_FIGURE, image=entry["image"], caption=caption, exr=entry["exr"],
+                  error_image=render(ERROR_IMAGE, path=entry["error_image"], caption=caption)
+                  if entry["error_image"] else "",
+                  light_list=render(LIGHT_LIST_LINK, path=entry["lights"]) if entry.get("lights") else "")
 
 
 def results_table(entries):
     flip = any(e.get("flip") is not None for e in entries)  # only where flip-evaluator is installed
     headers = ["N", "spp", "render s", "lamps s", "RMSE", "relative MSE", "relative MSE, best 99.9 %"]
     headers += ["HDR-FLIP"] * flip + ["bias R", "bias G", "bias B", "irradiance error RMS", "irradiance error max"]
-    rows = ["<h3>Times and errors</h3>",
-            '<table class="results"><tr><th class="text">method</th>'
-            + "".join(f"<th>{h}</th>" for h in headers) + '<th class="text">status</th></tr>']
+    rows = []
     for e in sorted(entries, key=lambda e: (row_order(row_of(e)), n_of(e))):
-        values = [n_of(e) if e["method"] != "reference" else "&ndash;", e["samples"],
+        values = [n_of(e) if e["method"] != "reference" else NO_VALUE, e["samples"],
                   number(e["render_seconds"], ".2f"), number(e["setup_seconds"], ".3f"), number(e["rmse"], ".4g"),
                   number(e["rel_mse"], ".4g"), number(e["rel_mse_trimmed"], ".4g")]
         values += [number(e.get("flip"), ".4f")] * flip
         values += [number(b, "+.2%") for b in e["mean_bias"] or [None] * 3]
         values += [number((e["irradiance_error"] or {}).get(name), ".2%") for name in ("rms", "max")]
-        status = f'<span class="failed">{esc(e["error"])}</span>' if e["error"] else "ok"
-        rows.append(f'<tr><td class="text">{esc(row_name(row_of(e)))}</td>'
-                    + "".join(f"<td>{v}</td>" for v in values) + f'<td class="text">{status}</td></tr>')
-    rows.append("</table>")
-    return rows
+        rows.append(render(RESULTS_ROW, name=row_name(row_of(e)),
+                           cells=joined(render(DATA_CELL, content=value) for value in values),
+                           status=render(FAILED, text=e["error"]) if e["error"] else "ok"))
+    return render(RESULTS_TABLE, headers=joined(render(HEADER_CELL, text=h) for h in headers), rows=joined(rows, "\n"))
 
 
 def number(value, spec):
-    return "&ndash;" if value is None else format(value, spec)
+    return NO_VALUE if value is None else format(value, spec)
 
 
 def series_of(entries, x_axis, colors):
@@ -309,7 +283,7 @@ def plot(series, x_label, y_label, title, x_ticks_at_data=False, size=(460, 300)
     ``x_ticks_at_data`` labels the x axis at the data's own values (N = 4, 16, 64, 256)."""
     points = [p for *_, pts in series for p in pts if p[0] > 0 and p[1] > 0]
     if not points:
-        return f'<p class="note">No {esc(y_label)} to plot against {esc(x_label)} yet.</p>'
+        return render(NOTE, text=f"No {y_label} to plot against {x_label} yet.")
     width, height = size
     legend_rows = (len(series) + 1) // 2  # two entries a row, under the axis label
     left, right, top, bottom = 70, 20, 26, 45 + 16 * legend_rows
@@ -327,36 +301,27 @@ def plot(series, x_label, y_label, title, x_ticks_at_data=False, size=(460, 300)
     def sy(y):
         return height - bottom - scale(y, y_low, y_high, height - top - bottom)
 
-    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
-             f'role="img" aria-label="{esc(y_label)} against {esc(x_label)}" style="font: 11px sans-serif">',
-             f'<rect x="{left}" y="{top}" width="{width - left - right}" height="{height - top - bottom}" '
-             'fill="none" stroke="#888"/>',
-             f'<text x="{left}" y="{top - 6}" style="font-weight: bold">{esc(title)}</text>']
     x_ticks = sorted(set(xs)) if x_ticks_at_data else log_ticks(x_low, x_high)
-    for x in x_ticks:
-        parts.append(f'<line x1="{sx(x):.1f}" x2="{sx(x):.1f}" y1="{top}" y2="{height - bottom}" stroke="#eee"/>'
-                     f'<text x="{sx(x):.1f}" y="{height - bottom + 14}" text-anchor="middle">{x:g}</text>')
-    for y in log_ticks(y_low, y_high):
-        parts.append(f'<line x1="{left}" x2="{width - right}" y1="{sy(y):.1f}" y2="{sy(y):.1f}" stroke="#eee"/>'
-                     f'<text x="{left - 4}" y="{sy(y) + 4:.1f}" text-anchor="end">{y:g}</text>')
-    parts.append(f'<text x="{(left + width - right) / 2}" y="{height - bottom + 32}" '
-                 f'text-anchor="middle">{esc(x_label)}</text>'
-                 f'<text transform="translate(14 {(top + height - bottom) / 2}) rotate(-90)" '
-                 f'text-anchor="middle">{esc(y_label)}</text>')
+    ticks = [render(X_TICK, x=f"{sx(x):.1f}", top=top, bottom=height - bottom, label_y=height - bottom + 14,
+                    label=f"{x:g}") for x in x_ticks]
+    ticks += [render(Y_TICK, left=left, right=width - right, y=f"{sy(y):.1f}", label_x=left - 4,
+                     label_y=f"{sy(y) + 4:.1f}", label=f"{y:g}") for y in log_ticks(y_low, y_high)]
+    lines = []
     for index, (name, color, dashed, pts) in enumerate(series):
         pts = [p for p in pts if p[0] > 0 and p[1] > 0]
-        path = " ".join(f"{sx(x):.1f},{sy(y):.1f}" for x, y in pts)
-        dash = ' stroke-dasharray="5 3"' if dashed else ""
-        parts.append(f'<polyline points="{path}" fill="none" stroke="{color}" stroke-width="2"{dash}/>')
-        parts += [f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="3.5" fill="{color}"><title>{esc(name)}: '
-                  f"{x:g}, {y:.4g}</title></circle>" for x, y in pts]
+        dash = render(DASHED) if dashed else ""
+        lines.append(render(SERIES_LINE, points=" ".join(f"{sx(x):.1f},{sy(y):.1f}" for x, y in pts), color=color,
+                            dash=dash))
+        lines += [render(MARKER, x=f"{sx(x):.1f}", y=f"{sy(y):.1f}", color=color, name=name, x_value=f"{x:g}",
+                         y_value=f"{y:.4g}") for x, y in pts]
         legend_x = left + (index % 2) * (width - left - right) / 2
         legend_y = height - bottom + 52 + 16 * (index // 2)
-        parts.append(f'<line x1="{legend_x:.0f}" x2="{legend_x + 20:.0f}" y1="{legend_y - 4}" '
-                     f'y2="{legend_y - 4}" stroke="{color}" stroke-width="2"{dash}/>'
-                     f'<text x="{legend_x + 25:.0f}" y="{legend_y}">{esc(name)}</text>')
-    parts.append("</svg>")
-    return "".join(parts)
+        lines.append(render(LEGEND_ENTRY, x=f"{legend_x:.0f}", line_end=f"{legend_x + 20:.0f}", line_y=legend_y - 4,
+                            color=color, dash=dash, text_x=f"{legend_x + 25:.0f}", y=legend_y, name=name))
+    return render(PLOT, width=width, height=height, x_label=x_label, y_label=y_label, left=left, top=top,
+                  frame_width=width - left - right, frame_height=height - top - bottom, title_y=top - 6, title=title,
+                  ticks=joined(ticks), x_label_x=(left + width - right) / 2, x_label_y=height - bottom + 32,
+                  y_label_y=(top + height - bottom) / 2, series=joined(lines))
 
 
 def padded_range(low, high):
@@ -367,28 +332,11 @@ def padded_range(low, high):
     return low / pad, high * pad
 
 
-def error_legend():
+def error_scale():
+    """The gradient stops and percent labels of the error images' colour scale, as the page template names them."""
     low, high = ERROR_DECADES
-    stops = "".join(f'<stop offset="{i / (len(VIRIDIS) - 1):.3f}" stop-color="rgb({r * 255:.0f},{g * 255:.0f},'
-                    f'{b * 255:.0f})"/>' for i, (r, g, b) in enumerate(VIRIDIS))
-    labels = "".join(f'<text x="{20 + 360 * (d - low) / (high - low):.0f}" y="44" text-anchor="middle">'
-                     f"{10.0 ** d * 100:g}%</text>" for d in range(int(low), int(high) + 1))
-    return ('<h3>Reading the error images</h3><p class="note">Each error image shows |Y(render) &minus; '
-            "Y(reference)| per pixel, divided by the reference's mean luminance Y, on a log scale. Scattered "
-            "bright pixels are noise; smooth structure (shadows in the wrong place, missing reflections) is "
-            "bias. Relative MSE is mean((x &minus; r)&sup2; / (r&sup2; + &epsilon;)) with &epsilon; = 0.01 "
-            "&middot; mean(r)&sup2;, averaged over pixels; the dashed lines and the &ldquo;best 99.9 %&rdquo; "
-            "column leave out the 0.1 % of pixels with the largest error, where single-pixel glints of the "
-            "delta suns in the clear coat and fireflies can outweigh all the rest. Bias is the relative "
-            "difference of each channel's mean. HDR-FLIP, where the flip-evaluator package is installed, is "
-            "NVIDIA's perceptual difference of HDR images (0: alike, 1: as different as can be). The irradiance "
-            "error needs no render: for 1,000 normals spread over the sphere it compares the diffuse light "
-            "the lamps give with the probe's, relative to the probe's mean, as RMS and maximum over the normals; "
-            "it does not depend on the shadows.</p>"
-            f'<svg xmlns="http://www.w3.org/2000/svg" width="400" height="50" style="font: 11px sans-serif">'
-            f'<defs><linearGradient id="viridis">{stops}</linearGradient></defs>'
-            f'<rect x="20" y="5" width="360" height="24" fill="url(#viridis)"/>{labels}</svg>')
-
-
-def esc(text):
-    return html.escape(str(text), quote=True)
+    stops = [render(SCALE_STOP, offset=f"{i / (len(VIRIDIS) - 1):.3f}", red=f"{r * 255:.0f}", green=f"{g * 255:.0f}",
+                    blue=f"{b * 255:.0f}") for i, (r, g, b) in enumerate(VIRIDIS)]
+    labels = [render(SCALE_LABEL, x=f"{20 + 360 * (d - low) / (high - low):.0f}", percent=f"{10.0 ** d * 100:g}")
+              for d in range(int(low), int(high) + 1)]
+    return {"error_scale_stops": joined(stops), "error_scale_labels": joined(labels)}

@@ -7,7 +7,7 @@ side (its energy per column, or per row) is one pass over the region's pixels.
 
 Memory rather than a summed-area table: a float64 table of a 16K probe is 1 GB, twice
 the energy it sums, and it is not needed - every round of a cut reads each pixel about
-once, which costs about what building the table did (README, "Speed and memory").
+once, which costs about what building the table did (docs/measurements.md).
 """
 
 import numpy as np

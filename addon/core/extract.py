@@ -1,4 +1,7 @@
-"""The one entry point from radiance pixels to a light set, shared by the CLI and the add-on."""
+"""The one entry point from radiance pixels to a light set, and the one table of its methods."""
+
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -10,7 +13,22 @@ from .probe import ProbeError
 from .sphere import euler_xyz_matrix
 from .variance_cut import variance_cut_regions
 
-METHODS = {"median-cut": median_cut_regions, "variance": variance_cut_regions}
+
+
+@dataclass(frozen=True)
+class Method:
+    """A way of cutting the probe into one region per light, as every interface names and shows it."""
+    label: str
+    description: str
+    regions: Callable  # (EnergyMap, count[, bounds]) -> [(x0, y0, x1, y1)]
+
+
+METHODS = {
+    "median-cut": Method("Median Cut", "Debevec 2006: every cut halves a region's energy", median_cut_regions),
+    "variance": Method("Variance", "Viriyothai & Debevec 2009: every cut minimises the halves' energy-weighted "
+                                   "spread; usually a lower irradiance error, about 2-3x slower",
+                       variance_cut_regions),
+}
 
 
 def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0, 0.0, 0.0),
@@ -53,7 +71,9 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
 
 
 def _regions(energy_map, count, method, horizon_split):
-    return horizon_split_regions(energy_map, count, method) if horizon_split else METHODS[method](energy_map, count)
+    if horizon_split:
+        return horizon_split_regions(energy_map, count, method)
+    return METHODS[method].regions(energy_map, count)
 
 
 def horizon_split_regions(energy_map, count, method):

@@ -1,6 +1,6 @@
 """The light-list JSON: the product's interchange format for other renderers and engines.
 
-Documented in README.md ("Light-list JSON"). Version 1 keys are fixed; readers must
+Documented in docs/light-list-format.md. Version 1 keys are fixed; readers must
 ignore keys they do not know, so later versions only add.
 """
 

@@ -6,8 +6,8 @@ region's summed radiance times solid angle, which is exactly the irradiance a po
 
 A sun with an angle keeps its irradiance at normal incidence at its Strength S, whatever the
 angle (measured in Cycles and EEVEE, 0 to 150 degrees): it is a cone of half-angle a with the
-uniform radiance S / (pi sin^2 a), so it sends S * 2 / (1 + cos a) in all, up to 3.7 times S at
-150 degrees. A soft sun therefore gets S = rgb times its cone's mean cosine (1 + cos a) / 2
+uniform radiance S / (pi sin^2 a), so it sends S * 2 / (1 + cos a) in all, up to 1.6 times S at
+150 degrees (a = 75 degrees). A soft sun therefore gets S = rgb times its cone's mean cosine (1 + cos a) / 2
 (sun_strength): its light summed over directions is then the region's, as a hard sun's is, and
 the surfaces around it get the region's energy, not more.
 
@@ -52,7 +52,22 @@ class Light:
     spread_angle: float  # angular diameter of the cone the region's energy is spread over, radians
 
 
-SUN_ANGLE_RULES = ("hard", "region", "spread")
+@dataclass(frozen=True)
+class SunAngleRule:
+    """How wide a sun is, and so how soft its shadows, as every interface names and shows it."""
+    label: str
+    description: str
+
+
+SUN_ANGLE_RULES = {
+    "hard": SunAngleRule("Hard", "Every sun has angle 0: sharp shadows, as in Debevec's paper"),
+    "region": SunAngleRule("Region Size", "Every sun's angle is the angular diameter of the part of the sky it "
+                                          "stands for (times Angle Scale): softer shadows"),
+    "spread": SunAngleRule("Energy Spread", "Every sun's angle is the cone its part of the sky's light is spread "
+                                            "over (the cone of the same energy-weighted mean cosine, times Angle "
+                                            "Scale): soft where the light is diffuse, sharp where it comes from a "
+                                            "small bright source"),
+}
 MAX_SUN_ANGLE = np.pi  # Blender's limit for a sun's angle
 
 
@@ -60,7 +75,7 @@ def sun_angle(light, rule, scale=1.0):
     """The angle a sun standing for ``light`` gets: 0 (``hard``, Debevec's point lights), its
     region's cone (``region``) or its energy's spread (``spread``), times ``scale``, at most pi."""
     if rule not in SUN_ANGLE_RULES:
-        raise ValueError(f"sun angle rule must be one of {SUN_ANGLE_RULES}, got {rule!r}")
+        raise ValueError(f"sun angle rule must be one of {tuple(SUN_ANGLE_RULES)}, got {rule!r}")
     size = {"hard": 0.0, "region": light.angle, "spread": light.spread_angle}[rule]
     return float(min(size * scale, MAX_SUN_ANGLE))
 

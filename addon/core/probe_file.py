@@ -6,7 +6,7 @@ row 0 at the top of the picture, before any validation (see probe.prepare_radian
 The size a file declares is checked against free memory before its pixels are read, and
 the libraries' own messages on stdout/stderr are silenced: every failure is one ProbeError.
 
-Why OpenImageIO for .hdr (measured, README "Speed and memory"): it decodes m * 2^(e - 136)
+Why OpenImageIO for .hdr (measured, docs/measurements.md): it decodes m * 2^(e - 136)
 exactly as Blender's loader does (a test compares them bit for bit), read band by band into
 the float32 image it needs 1.2x the image at its peak, and it was faster than the fastest
 NumPy decoder we could write. The add-on does not need it: inside Blender, .hdr worlds are

@@ -27,7 +27,7 @@ def build_diffuse_scene(scene):
 
 def configure_eevee(scene, samples):
     """EEVEE (its engine id in this Blender) at ``samples`` render samples, 48 x 48, float EXR output."""
-    from addon.comparison.scene import eevee_engine_id
+    from addon.blender.scene_render import eevee_engine_id
 
     scene.render.engine = eevee_engine_id()
     scene.eevee.taa_render_samples = samples

@@ -24,7 +24,7 @@ from .worlds import environment_world
 def constellation(empty_file, bundled_probe, tmp_path):
     """16 lamps of the forest HDRI with region-size suns, and their light list as the JSON export."""
     environment_world(empty_file, bundled_probe("forest.exr"))
-    assert bpy.ops.world.median_cut_lights(count=16, shadow_softness="REGION") == {"FINISHED"}
+    assert bpy.ops.world.median_cut_lights(count=16, shadow_softness="region") == {"FINISHED"}
     bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / "lights.json"))
     return read_light_list(tmp_path / "lights.json")
 

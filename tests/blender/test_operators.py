@@ -122,10 +122,10 @@ def test_lamps_point_at_their_bright_pixels(empty_file, rotation):
 
 
 def test_region_shadows_use_the_region_angle(empty_file, bundled_probe):
-    """A REGION sun's angle is angle_scale times the angular diameter 2 acos(1 - omega / 2 pi) of a
+    """A region sun's angle is angle_scale times the angular diameter 2 acos(1 - omega / 2 pi) of a
     cone of its region's solid angle, omega = sum over the region's pixels of (2 pi / W)(pi / H) sin theta."""
     environment_world(empty_file, bundled_probe("studio.exr"))
-    bpy.ops.world.median_cut_lights(count=8, shadow_softness="REGION", angle_scale=0.5)
+    bpy.ops.world.median_cut_lights(count=8, shadow_softness="region", angle_scale=0.5)
     document = json.loads(bpy.data.collections[COLLECTION_NAME][DOCUMENT_KEY])
     width, height = document["source"]["width"], document["source"]["height"]
     for lamp, light in zip(lamps(empty_file), document["lights"]):
@@ -219,7 +219,7 @@ def test_variance_method_and_irradiance_error_reach_the_export(empty_file, bundl
     path = bundled_probe("forest.exr")
     environment_world(empty_file, path)
     errors = {}
-    for method, core_method in (("MEDIAN_CUT", "median-cut"), ("VARIANCE", "variance")):
+    for method, core_method in (("median-cut", "median-cut"), ("variance", "variance")):
         assert bpy.ops.world.median_cut_lights(count=32, method=method) == {"FINISHED"}
         target = tmp_path / f"{method}.json"
         bpy.ops.world.median_cut_lights_export(filepath=str(target))
@@ -232,7 +232,7 @@ def test_variance_method_and_irradiance_error_reach_the_export(empty_file, bundl
         probe = ProbeIrradiance(prepare_radiance(read_probe_pixels(path)))
         # the export holds the lamps as Blender does, in single precision: 1e-6 of the error
         assert errors[method] == pytest.approx(irradiance_error(probe, light_set_from_document(document)), rel=1e-5)
-    assert errors["VARIANCE"]["rms"] < errors["MEDIAN_CUT"]["rms"]
+    assert errors["variance"]["rms"] < errors["median-cut"]["rms"]
 
 
 def test_export_errors_leave_no_file(empty_file, bundled_probe, tmp_path):
@@ -409,14 +409,14 @@ def test_panels_are_registered_in_world_properties_and_the_sidebar():
 
 
 def test_running_out_of_memory_is_one_message_and_leaves_the_scene_as_it_was(empty_file, monkeypatch):
-    from addon.blender.operators import create_lights
+    from addon.core import pipeline
 
     def exhausted(*arguments, **options):
         raise MemoryError("Unable to allocate 1.50 GiB for an array with shape (8192, 16384, 3) and data type float32")
 
     environment_world(empty_file, generated_image("grey", np.ones((16, 32, 3), np.float32)))
     before = scene_state(empty_file)
-    monkeypatch.setattr(create_lights, "extract_lights", exhausted)
+    monkeypatch.setattr(pipeline, "extract_lights", exhausted)
     with pytest.raises(RuntimeError, match=r"Out of memory: Unable to allocate 1\.50 GiB"):
         bpy.ops.world.median_cut_lights(count=8)
     assert scene_state(empty_file) == before

@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+import zipfile
 
 import build_addon
 
@@ -12,6 +13,15 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 def test_built_extension_installs_and_runs(tmp_path, bundled_probe):
     zip_path = build_addon.build(str(tmp_path / "dist"))  # validates with blender_ext.py too
+    with zipfile.ZipFile(zip_path) as archive:
+        shipped = archive.namelist()
+    assert {name.split("/")[0] for name in shipped} == {"__init__.py", "blender_manifest.toml", "core", "blender",
+                                                        "wheels"}  # what Blender runs, and nothing else
+    assert not any(name.endswith((".pyc", "/")) or "__pycache__" in name for name in shipped)
+    sources = {os.path.relpath(os.path.join(folder, name), build_addon.SOURCE).replace(os.sep, "/")
+               for part in ("core", "blender") for folder, _, names in os.walk(os.path.join(build_addon.SOURCE, part))
+               for name in names if name.endswith(".py")}
+    assert sources <= set(shipped)  # every module of the add-on's two packages is there
     user = tmp_path / "blender_user"
     environment = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
     completed = subprocess.run(

@@ -275,7 +275,7 @@ def test_background_strength_and_intensity_drive_every_lamp(empty_file):
 def test_softness_scales_the_region_angles(empty_file):
     rgb = probe_rgb()
     environment_world(empty_file, generated_image("probe", rgb))
-    bpy.ops.world.median_cut_lights(count=COUNT, shadow_softness="REGION", angle_scale=0.5)
+    bpy.ops.world.median_cut_lights(count=COUNT, shadow_softness="region", angle_scale=0.5)
     assert rig_status(empty_file).soft
     for softness in (1.0, 0.2, 3.0):
         set_control(empty_file, SOFTNESS, softness)
@@ -303,7 +303,7 @@ def test_rotation_offset_turns_lamps_and_background_together(empty_file):
 def test_every_driver_is_a_simple_expression(empty_file):
     world, texture, _ = environment_world(empty_file, generated_image("probe", probe_rgb()))
     add_mapping(world, texture, rotation=(0.1, 0.2, 0.3))
-    bpy.ops.world.median_cut_lights(count=COUNT, shadow_softness="REGION")
+    bpy.ops.world.median_cut_lights(count=COUNT, shadow_softness="region")
     owners = [*bpy.data.objects, *bpy.data.lights, world.node_tree]
     drivers = [fcurve.driver for owner in owners if owner.animation_data for fcurve in owner.animation_data.drivers]
     assert len(drivers) == 3 + 3 + 1 + 1 + 2 * COUNT  # two stages, the offset (rig and node), energy and angle
@@ -437,7 +437,7 @@ def test_bake_leaves_plain_lamps_as_they_are_now(empty_file):
         rotation.default_value = angles
         rotation.keyframe_insert("default_value", frame=frame)
     empty_file.frame_set(1)
-    bpy.ops.world.median_cut_lights(count=COUNT, shadow_softness="REGION")
+    bpy.ops.world.median_cut_lights(count=COUNT, shadow_softness="region")
     set_control(empty_file, SOFTNESS, 0.5)
     empty_file.frame_set(25)
     at_25 = under(euler(rotation.default_value), image_directions(rgb))
@@ -530,7 +530,7 @@ def _strength_from_a_value_node(scene, world, texture):
 def test_the_panel_says_when_the_rig_cannot_follow_and_update_fixes_it(empty_file, change, message):
     world, texture, _ = environment_world(empty_file, generated_image("probe", probe_rgb()))
     add_mapping(world, texture, rotation=(0.3, 0.6, -0.2))
-    bpy.ops.world.median_cut_lights(count=6, shadow_softness="REGION", angle_scale=0.5)
+    bpy.ops.world.median_cut_lights(count=6, shadow_softness="region", angle_scale=0.5)
     change(empty_file, world, texture)
     bpy.context.view_layer.update()
     status = rig_status(empty_file)

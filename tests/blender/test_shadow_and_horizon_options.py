@@ -39,7 +39,7 @@ def sky(tmp_path):
 def test_spread_shadows_are_the_cone_of_each_regions_mean_cosine(empty_file, sky):
     rgb, path = sky
     environment_world(empty_file, path)
-    assert bpy.ops.world.median_cut_lights(count=8, shadow_softness="SPREAD", angle_scale=0.5) == {"FINISHED"}
+    assert bpy.ops.world.median_cut_lights(count=8, shadow_softness="spread", angle_scale=0.5) == {"FINISHED"}
     height, width = rgb.shape[:2]
     directions = pixel_directions(height, width)
     energy = (rgb.astype(np.float64) @ (0.2126, 0.7152, 0.0722)) * np.sin(np.pi * (np.arange(height) + 0.5)
@@ -99,13 +99,13 @@ def test_one_spread_sun_casts_the_soft_shadow_of_the_sky_it_stands_for(empty_fil
     rgb = np.full((64, 128, 3), 0.02, np.float32)
     rgb[12:20, 56:72] = 30.0
     renders = render_world_and_lamps(empty_file, tmp_path, rgb, {
-        softness: {"count": 1, "shadow_softness": softness} for softness in ("HARD", "REGION", "SPREAD")})
+        softness: {"count": 1, "shadow_softness": softness} for softness in ("hard", "region", "spread")})
     lit = np.percentile(renders["world"], 95)
     penumbra = (renders["world"] > 0.3 * lit) & (renders["world"] < 0.7 * lit)
     assert penumbra.sum() > 50
-    error = {name: np.abs(renders[name] - renders["world"])[penumbra].mean() / lit for name in ("HARD", "REGION",
-                                                                                                 "SPREAD")}
-    assert error["SPREAD"] < 0.09 and error["SPREAD"] < 0.6 * error["HARD"] and error["SPREAD"] < error["REGION"], error
+    error = {name: np.abs(renders[name] - renders["world"])[penumbra].mean() / lit for name in ("hard", "region",
+                                                                                                 "spread")}
+    assert error["spread"] < 0.09 and error["spread"] < 0.6 * error["hard"] and error["spread"] < error["region"], error
 
 
 def test_a_horizon_split_keeps_sky_light_above_the_ground(empty_file, tmp_path):
@@ -137,10 +137,10 @@ def test_a_soft_sun_brings_its_regions_light_not_more(empty_file, tmp_path):
     rgb = np.zeros((height, 2 * height, 3), np.float32)
     rgb[theta < np.radians(40.0)] = 5.0
     renders = render_world_and_lamps(empty_file, tmp_path, rgb, {
-        softness: {"count": 1, "shadow_softness": softness} for softness in ("HARD", "SPREAD")})
+        softness: {"count": 1, "shadow_softness": softness} for softness in ("hard", "spread")})
     open_ground = renders["world"] > 0.9 * np.percentile(renders["world"], 90)
     assert open_ground.mean() > 0.3
-    ratio = {name: renders[name][open_ground].mean() / renders["world"][open_ground].mean() for name in ("HARD",
-                                                                                                         "SPREAD")}
-    assert ratio["SPREAD"] == pytest.approx(1.0, abs=0.03), ratio
-    assert ratio["HARD"] == pytest.approx(2.0 / (1.0 + np.cos(np.radians(40.0))), abs=0.03), ratio
+    ratio = {name: renders[name][open_ground].mean() / renders["world"][open_ground].mean() for name in ("hard",
+                                                                                                         "spread")}
+    assert ratio["spread"] == pytest.approx(1.0, abs=0.03), ratio
+    assert ratio["hard"] == pytest.approx(2.0 / (1.0 + np.cos(np.radians(40.0))), abs=0.03), ratio

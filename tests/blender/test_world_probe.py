@@ -6,7 +6,7 @@ import pytest
 from mathutils import Euler
 
 from addon.blender import world_probe
-from addon.blender.world_probe import find_world_probe, read_probe_pixels
+from addon.blender.world_probe import find_world_probe, read_world_image
 from addon.core.png import write_png
 from addon.core.probe import ProbeError
 from addon.core.srgb import srgb_to_linear
@@ -314,10 +314,10 @@ def test_exr_through_openexr_matches_blenders_own_pixels(tmp_path):
     rgb = np.random.default_rng(1).random((16, 32, 3), dtype=np.float32) * 10.0
     rgb[0, :] = 100.0  # a bright top row: a row flip would be obvious
     image = bpy.data.images.load(write_exr(tmp_path / "probe.exr", rgb))
-    through_openexr = read_probe_pixels(image)
+    through_openexr = read_world_image(image)
     assert through_openexr.reader == "OpenEXR"
     image.pack()
-    through_blender = read_probe_pixels(image)
+    through_blender = read_world_image(image)
     assert through_blender.reader == "image.pixels" and through_blender.source_path == "packed:probe.exr"
     np.testing.assert_allclose(through_openexr.radiance, rgb, rtol=1e-6)
     np.testing.assert_allclose(through_blender.radiance, rgb, rtol=1e-6)
@@ -327,10 +327,10 @@ def test_exr_whose_pixels_blender_holds_is_copied_from_them(tmp_path):
     rgb = np.random.default_rng(3).random((16, 32, 3), dtype=np.float32).astype(np.float16)
     path = write_exr(tmp_path / "probe.exr", rgb)
     image = bpy.data.images.load(path)
-    from_file = read_probe_pixels(image)
+    from_file = read_world_image(image)
     image.pixels[0]  # Blender loads the pixels, as a viewport showing the world does
     assert image.has_data
-    held = read_probe_pixels(image)
+    held = read_world_image(image)
     assert (from_file.reader, held.reader) == ("OpenEXR", "image.pixels") and held.source_path == path
     assert np.array_equal(held.radiance, from_file.radiance)
     assert np.array_equal(held.radiance, rgb.astype(np.float32))
@@ -340,7 +340,7 @@ def test_exr_is_read_by_blender_where_openexr_does_not_load(tmp_path, monkeypatc
     rgb = np.random.default_rng(2).random((16, 32, 3), dtype=np.float32)
     image = bpy.data.images.load(write_exr(tmp_path / "probe.exr", rgb))
     monkeypatch.setattr(world_probe, "_openexr_importable", lambda: False)
-    pixels = read_probe_pixels(image)
+    pixels = read_world_image(image)
     assert pixels.reader == "image.pixels" and pixels.source_path == str(tmp_path / "probe.exr")
     np.testing.assert_allclose(pixels.radiance, rgb, rtol=1e-6)
 
@@ -350,20 +350,20 @@ def test_8_bit_srgb_image_is_decoded_to_linear(tmp_path):
     write_png(tmp_path / "probe.png", encoded)
     image = bpy.data.images.load(str(tmp_path / "probe.png"))
     assert not image.is_float and image.colorspace_settings.name == "sRGB"
-    np.testing.assert_allclose(read_probe_pixels(image).radiance, srgb_to_linear(encoded / 255.0), rtol=1e-5)
+    np.testing.assert_allclose(read_world_image(image).radiance, srgb_to_linear(encoded / 255.0), rtol=1e-5)
 
 
 def test_unreadable_images_are_explained(tmp_path):
     missing = bpy.data.images.load(write_exr(tmp_path / "gone.exr", np.ones((8, 16, 3))))
     (tmp_path / "gone.exr").unlink()
     with pytest.raises(ProbeError, match="missing on disk"):
-        read_probe_pixels(missing)
+        read_world_image(missing)
     (tmp_path / "corrupt.exr").write_bytes(b"\x76\x2f\x31\x01" + b"not really an EXR" * 8)
     with pytest.raises(ProbeError, match="cannot be read"):
-        read_probe_pixels(bpy.data.images.load(str(tmp_path / "corrupt.exr")))
+        read_world_image(bpy.data.images.load(str(tmp_path / "corrupt.exr")))
     square = bpy.data.images.load(write_exr(tmp_path / "square.exr", np.ones((16, 16, 3))))
     with pytest.raises(ProbeError, match="16x16.*twice as wide"):
-        read_probe_pixels(square)
+        read_world_image(square)
 
 
 def test_lookup_stages_say_where_each_rotation_is_stored(empty_file):

@@ -1,4 +1,4 @@
-"""One comparison run per --out folder (addon/comparison/folder_lock.py), without Blender."""
+"""One comparison run per --out folder (addon/ledger.py), without Blender."""
 
 import json
 import os
@@ -9,11 +9,11 @@ import sys
 
 import pytest
 
-from addon.comparison.folder_lock import LOCK_NAME, FolderInUse, FolderLock
+from addon.ledger import LOCK_NAME, FolderInUse, FolderLock
 
 from tests.conftest import REPO
 
-HOLD = "import sys, time; from addon.comparison.folder_lock import FolderLock\n" \
+HOLD = "import sys, time; from addon.ledger import FolderLock\n" \
        "with FolderLock(sys.argv[1]):\n    print('held', flush=True)\n    time.sleep(120)\n"
 
 

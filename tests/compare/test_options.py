@@ -6,7 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from addon.comparison.options import DEFAULT_PROBES, lamp_shadows, parse_options, script_arguments
+from addon.comparison.model import lamp_shadows
+from addon.comparison.options import DEFAULT_PROBES, parse_options, script_arguments
 
 from tests.exr_files import write_exr
 
@@ -37,7 +38,7 @@ def test_good_options_are_normalised(probe, tmp_path):
     assert options.lamp_methods == ["median-cut", "variance"] and options.horizon_split == [True, False]
     assert options.reflections == ["world", "lamps"] and options.materials == "scene"
     assert os.path.isdir(tmp_path / "a" / "b") and os.path.isabs(options.hdri[0])
-    assert lamp_shadows(options) == [("HARD", None)]
+    assert lamp_shadows(options) == [("hard", None)]
     defaults = parse_options(["--hdri", probe, "--out", str(tmp_path), "--engine", "eevee"])
     assert defaults.engines == ["EEVEE"] and defaults.reflections == ["world"] and defaults.horizon_split == [False]
 
@@ -45,10 +46,10 @@ def test_good_options_are_normalised(probe, tmp_path):
 def test_shadow_variants_are_hard_and_region_at_each_scale_widest_first(probe, tmp_path):
     options = parse_options(["--hdri", probe, "--out", str(tmp_path), "--shadow-softness", "spread", "region",
                              "HARD", "--angle-scales", "0.5", "1", "0.50", "2"])
-    assert lamp_shadows(options) == [("HARD", None), ("REGION", 2.0), ("REGION", 1.0), ("REGION", 0.5),
-                                     ("SPREAD", 2.0), ("SPREAD", 1.0), ("SPREAD", 0.5)]
+    assert lamp_shadows(options) == [("hard", None), ("region", 2.0), ("region", 1.0), ("region", 0.5),
+                                     ("spread", 2.0), ("spread", 1.0), ("spread", 0.5)]
     options = parse_options(["--hdri", probe, "--out", str(tmp_path), "--shadow-softness", "REGION"])
-    assert lamp_shadows(options) == [("REGION", 1.0)]
+    assert lamp_shadows(options) == [("region", 1.0)]
 
 
 def test_default_probes_are_blenders_bundled_ones(tmp_path):
@@ -69,22 +70,30 @@ def test_default_probes_are_blenders_bundled_ones(tmp_path):
     (["--counts", "four"], "'four' is not a whole number"),
     (["--samples", "-3"], "-3 is less than 1"),
     (["--resolution-percent", "101"], "101 is more than 100"),
-    (["--rotation", "0", "90"], "expected 3 arguments"),
     (["--rotation", "nan", "0", "0"], "--rotation: nan 0 0 is not three finite angles"),
     (["--rotation", "0", "inf", "0"], "--rotation: 0 inf 0 is not three finite angles"),
     (["--lamp-methods", "k-means"], "invalid choice: 'k-means'"),
-    (["--shadow-softness", "soft"], "invalid choice: 'SOFT'"),
+    (["--shadow-softness", "soft"], "unknown shadow rule 'soft' (supported: hard, region, spread)"),
     (["--shadow-softness", "REGION", "--angle-scales", "1", "-0.5"],
-     "-0.5 is not a positive number (for angle 0 use HARD shadows)"),
+     "-0.5 is not a positive number (for angle 0 use hard shadows)"),
     (["--shadow-softness", "REGION", "--angle-scales", "0"], "0 is not a positive number"),
     (["--shadow-softness", "REGION", "--angle-scales", "inf"], "inf is not a positive number"),
     (["--shadow-softness", "REGION", "--angle-scales", "half"], "'half' is not a number"),
-    (["--angle-scales", "0.5"], "--angle-scales: only REGION and SPREAD shadows have an angle to scale "
-                                "(add --shadow-softness REGION or SPREAD)"),
+    (["--angle-scales", "0.5"], "--angle-scales: only region and spread shadows have an angle to scale "
+                                "(add --shadow-softness region or spread)"),
 ])
 def test_bad_options_are_refused_in_one_line(capsys, probe, tmp_path, arguments, message):
     argv = ["--hdri", probe, "--out", str(tmp_path / "out")] + arguments
     assert message in refused(capsys, argv)
+
+
+def test_a_missing_argument_shows_the_usage_above_its_line(capsys, probe, tmp_path):
+    with pytest.raises(SystemExit) as stop:
+        parse_options(["--hdri", probe, "--out", str(tmp_path / "out"), "--rotation", "0", "90"])
+    assert stop.value.code == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].startswith("usage: compare ")
+    assert lines[-1] == "compare: error: argument --rotation: expected 3 arguments"
 
 
 def test_a_file_that_is_not_a_probe_is_refused(capsys, tmp_path):
@@ -120,7 +129,7 @@ def test_help_explains_both_ways_to_run_and_the_full_quality_command():
     result = run_compare("--help", timeout=60)
     assert result.returncode == 0
     for text in ("--python addon/compare.py --", "--scene", "Full-quality run", "--world-samples", "resumes",
-                 "--shadow-softness HARD REGION --angle-scales"):
+                 "--shadow-softness hard region --angle-scales"):
         assert text in result.stdout
 
 

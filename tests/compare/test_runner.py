@@ -66,7 +66,7 @@ def test_every_variant_is_rendered_timed_and_measured(first_run, small_probes):
     expected = {(p, "CYCLES", "reference", None, None, None, None, None, None, 256) for p in small_probes}
     expected |= {(p, "CYCLES", "world", None, None, None, None, None, None, s) for p in small_probes
                  for s in WORLD_SAMPLES}
-    expected |= {(p, "CYCLES", "lamps", split, False, "HARD", None, "world", n, 4) for p in small_probes
+    expected |= {(p, "CYCLES", "lamps", split, False, "hard", None, "world", n, 4) for p in small_probes
                  for split in SPLITS for n in COUNTS}
     renders = document["renders"]
     assert {identity(e) for e in renders} == expected
@@ -190,7 +190,7 @@ def test_a_third_run_retries_only_the_failure(second_run, small_probes):
     assert result.returncode == 1
     assert "2 of 24 renders to make" in result.stderr
     assert [line.split(":")[0] for line in progress_lines(result)] == [
-        f"[{index}/2] tiny.exr Cycles 16 {split} lamps, hard, 4 spp" for index, split in enumerate(SPLITS, 1)]
+        f"[{index}/2] tiny.exr Cycles {split}, hard, 16 lamps, 4 spp" for index, split in enumerate(SPLITS, 1)]
 
 
 def test_other_settings_in_the_same_out_are_refused(first_run, small_probes):
@@ -310,7 +310,7 @@ def test_force_renders_everything_again_even_with_other_settings(tmp_path):
 
 
 def test_shadow_variants_are_rows_of_their_own_and_resume(tmp_path):
-    """HARD and REGION at two angle scales: three lamp rows, each handed to the operator, named in the page,
+    """hard and region at two angle scales: three lamp rows, each handed to the operator, named in the page,
     resumed one by one; and a results.json from before the variants (one --shadow-softness for the run)
     is taken over, not rendered again."""
     pytest.importorskip("bpy")
@@ -324,8 +324,8 @@ def test_shadow_variants_are_rows_of_their_own_and_resume(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "5 of 5 renders to make" in result.stderr
     lamps = [e for e in load(out)["renders"] if e["method"] == "lamps"]
-    assert [(e["shadow_softness"], e["angle_scale"]) for e in lamps] == [("HARD", None), ("REGION", 1.0),
-                                                                          ("REGION", 0.5)]
+    assert [(e["shadow_softness"], e["angle_scale"]) for e in lamps] == [("hard", None), ("region", 1.0),
+                                                                          ("region", 0.5)]
     import OpenEXR
 
     pixels = []
@@ -343,16 +343,16 @@ def test_shadow_variants_are_rows_of_their_own_and_resume(tmp_path):
         page = stream.read()
     for label in ("Cycles median-cut, hard", "Cycles median-cut, region ×1", "Cycles median-cut, region ×0.5"):
         assert page.count(label) >= 2, label  # a row of the grid and of the table, and in the plots
-    assert "Cycles, 4 median-cut lamps, region ×0.5, 2 spp" in page
+    assert "Cycles median-cut, region ×0.5, 4 lamps, 2 spp" in page
 
     result = run_compare(*arguments, "--shadow-softness", "hard", "region", "--angle-scales", 0.25, 0.5)
     assert result.returncode == 0, result.stderr
     assert "1 of 5 renders to make" in result.stderr
     assert [line.split(":")[0] for line in progress_lines(result)] == [
-        "[1/1] probe.exr Cycles 4 median-cut lamps, region ×0.25, 2 spp"]
+        "[1/1] probe.exr Cycles median-cut, region ×0.25, 4 lamps, 2 spp"]
     assert len(load(out)["renders"]) == 6  # the ×1 row stays in the ledger and the page
 
-    document = load(out)  # as the runner wrote it before shadows were variants, after a REGION run
+    document = load(out)  # as the runner wrote it before shadows were variants, after a region run
     document["settings"].update(shadow_softness="REGION", engine="CYCLES", world_in_reflections=True)
     del document["settings"]["materials"]
     document["renders"] = [e for e in document["renders"] if e["method"] != "lamps" or e["angle_scale"] == 1.0]
@@ -365,12 +365,12 @@ def test_shadow_variants_are_rows_of_their_own_and_resume(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "0 of 3 renders to make" in result.stderr
     region = [e for e in load(out)["renders"] if e["method"] == "lamps"]
-    assert [(e["shadow_softness"], e["angle_scale"]) for e in region] == [("REGION", 1.0)]
+    assert [(e["shadow_softness"], e["angle_scale"]) for e in region] == [("region", 1.0)]
     assert region[0]["irradiance_error"] == lamps[0]["irradiance_error"]
 
 
 def test_labels_and_names_tell_probes_with_one_file_name_apart():
-    from addon.comparison.runner import probe_labels, probe_names
+    from addon.comparison.model import probe_labels, probe_names
 
     probes = ["/x/a/probes/sky.hdr", "/x/b/probes/sky.hdr", "/x/world/forest.exr", "/z/p/sky.exr", "/z/p/sky.hdr",
               "/y/Sky/sun.exr", "/y/sky/sun.exr"]
@@ -385,13 +385,14 @@ def test_labels_and_names_tell_probes_with_one_file_name_apart():
 
 def test_a_render_that_two_probes_shared_is_made_again(tmp_path):
     pytest.importorskip("bpy")
-    from addon.comparison.runner import Ledger, Variant
+    from addon.comparison.model import Variant
+    from addon.comparison.runner import Results
 
     shared = os.path.join("renders", "probes-sky", "reference-s0004.exr")
     os.makedirs(tmp_path / "renders" / "probes-sky")
     (tmp_path / shared).write_bytes(b"the second probe's render")
     probes = ["/a/probes/sky.exr", "/b/probes/sky.exr"]
-    ledger = Ledger(str(tmp_path), {"scene": SCENE}, probes)
+    ledger = Results(str(tmp_path), {"scene": SCENE}, probes)
     ledger.document["renders"] = [
         {"probe": probe, "engine": "CYCLES", "method": "reference", "split": None, "horizon_split": None,
          "shadow_softness": None, "angle_scale": None, "reflections": None, "count": None, "samples": 4,
@@ -432,11 +433,12 @@ def test_probes_with_one_file_name_keep_their_own_renders_and_rows(tmp_path):
                                      '{"settings": {}, "renders": [{"probe": "x"}]}', '{"name": "another tool"}'])
 def test_a_results_file_that_is_not_ours_is_refused_not_overwritten(tmp_path, content):
     pytest.importorskip("bpy")
-    from addon.comparison.runner import Ledger, OutFolderError
+    from addon.comparison.runner import Results
+    from addon.ledger import LedgerError
 
     (tmp_path / "results.json").write_text(content)
-    with pytest.raises(OutFolderError, match=r"results\.json is not a results\.json of this tool; pass --force"):
-        Ledger(str(tmp_path), {"scene": SCENE}, []).load(force=False)
+    with pytest.raises(LedgerError, match=r"results\.json is not a results\.json of this tool; pass --force"):
+        Results(str(tmp_path), {"scene": SCENE}, []).load(force=False)
     assert (tmp_path / "results.json").read_text() == content
 
 
@@ -450,7 +452,7 @@ def test_the_runner_refuses_a_foreign_results_file_in_one_line(small_probes, tmp
 
 
 def test_a_second_run_on_one_out_is_refused_naming_the_first(small_probes, tmp_path):
-    from addon.comparison.folder_lock import FolderLock
+    from addon.ledger import FolderLock
 
     (tmp_path / "results.json").write_text('{"settings": {}, "renders": []}')
     with FolderLock(tmp_path):  # this test process stands for the first run
@@ -466,7 +468,8 @@ def test_a_render_with_nan_pixels_is_a_failure_not_a_nan_in_results_json(tmp_pat
     pytest.importorskip("bpy")
     import io
 
-    from addon.comparison.runner import Variant, finish_probe, new_entry
+    from addon.comparison.model import Variant, new_entry
+    from addon.comparison.runner import finish_probe
 
     probe = write_exr(tmp_path / "probe.exr", np.full((8, 16, 3), 0.5))
     (tmp_path / "renders").mkdir()

@@ -8,7 +8,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from addon.comparison import scene as blender_scene  # noqa: E402
+from addon.blender import scene_render  # noqa: E402
 
 from tests.exr_files import write_exr  # noqa: E402
 
@@ -17,7 +17,7 @@ from .conftest import SCENE  # noqa: E402
 
 @pytest.fixture
 def course():
-    yield blender_scene.open_scene(SCENE)
+    yield scene_render.open_scene(SCENE)
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
 
 
@@ -34,13 +34,13 @@ def test_the_course_scene_has_the_course_camera_and_an_empty_probe_slot(course):
     looking = -camera.matrix_world.to_3x3().col[2]  # a camera looks along its -Z axis
     to_target = np.subtract((1.8, -0.15, 0.65), (-2.0, 2.0, 2.0))
     assert np.dot(np.array(looking), to_target / np.linalg.norm(to_target)) == pytest.approx(1.0, abs=1e-6)
-    assert blender_scene.environment_node(course.world).image is None  # the runner sets it
+    assert scene_render.environment_node(course.world).image is None  # the runner sets it
     assert not any(image.packed_file for image in bpy.data.images)
 
 
 def test_a_probe_goes_into_the_world_through_the_mapping_rotation(course, probe):
-    blender_scene.set_probe(course, probe, (10.0, 0.0, 90.0))
-    environment = blender_scene.environment_node(course.world)
+    scene_render.set_probe(course, probe, (10.0, 0.0, 90.0))
+    environment = scene_render.environment_node(course.world)
     assert os.path.samefile(bpy.path.abspath(environment.image.filepath), probe)
     mapping = environment.inputs["Vector"].links[0].from_node
     rotation = tuple(mapping.inputs["Rotation"].default_value)
@@ -50,8 +50,8 @@ def test_a_probe_goes_into_the_world_through_the_mapping_rotation(course, probe)
 def test_a_world_without_a_mapping_node_gets_one(course, probe):
     tree = course.world.node_tree
     tree.nodes.remove(tree.nodes["Mapping"])
-    blender_scene.set_probe(course, probe, (0.0, 0.0, 45.0))
-    mapping = blender_scene.environment_node(course.world).inputs["Vector"].links[0].from_node
+    scene_render.set_probe(course, probe, (0.0, 0.0, 45.0))
+    mapping = scene_render.environment_node(course.world).inputs["Vector"].links[0].from_node
     assert mapping.bl_idname == "ShaderNodeMapping"
     assert mapping.inputs["Rotation"].default_value[2] == pytest.approx(math.radians(45))
 
@@ -59,25 +59,25 @@ def test_a_world_without_a_mapping_node_gets_one(course, probe):
 def test_an_unreadable_probe_fails_the_render_instead_of_rendering_pink(course, tmp_path):
     broken = tmp_path / "broken.exr"
     broken.write_bytes(b"\x76\x2f\x31\x01 and then nothing")
-    with pytest.raises(blender_scene.RenderFailure, match="cannot read"):
-        blender_scene.set_probe(course, str(broken), (0.0, 0.0, 0.0))
+    with pytest.raises(scene_render.RenderFailure, match="cannot read"):
+        scene_render.set_probe(course, str(broken), (0.0, 0.0, 0.0))
 
 
 def test_renders_are_repeatable_and_written_whole(course, probe, tmp_path):
-    blender_scene.set_probe(course, probe, (0.0, 0.0, 0.0))
-    blender_scene.configure_render(course, "CYCLES", 2, 3, seed=5)
+    scene_render.set_probe(course, probe, (0.0, 0.0, 0.0))
+    scene_render.configure_render(course, "CYCLES", 2, 3, seed=5)
     cycles = course.cycles
     assert (cycles.seed, cycles.samples) == (5, 2)
     assert not cycles.use_denoising and not cycles.use_adaptive_sampling
-    assert blender_scene.render_resolution(course) == [18, 9]
+    assert scene_render.render_resolution(course) == [18, 9]
     path = tmp_path / "renders" / "a.exr"
-    seconds = blender_scene.render_exr(course, str(path))
+    seconds = scene_render.render_exr(course, str(path))
     assert seconds > 0 and path.is_file()
     assert os.listdir(path.parent) == ["a.exr"]  # the temporary file was renamed, nothing else is left
 
 
 def test_the_diffuse_override_gives_every_object_one_grey_lambertian(course):
-    blender_scene.make_materials_diffuse(course, 0.7)
+    scene_render.make_materials_diffuse(course, 0.7)
     meshes = [obj for obj in course.objects if obj.type == "MESH"]
     assert len(meshes) == 5  # ground, car-paint body, chrome ball, tyre, block
     for obj in meshes:
@@ -103,13 +103,13 @@ def test_the_diffuse_override_takes_the_mirror_out_of_the_chrome_ball(course, tm
     x, y = direction_to_pixel(towards_camera, 32, 16)
     sky = np.full((16, 32, 3), 0.05, np.float32)
     sky[int(y) - 1:int(y) + 2, int(x) - 1:int(x) + 2] = 50.0
-    blender_scene.set_probe(course, write_exr(tmp_path / "sky.exr", sky), (0.0, 0.0, 0.0))
-    blender_scene.configure_render(course, "CYCLES", 16, 10)
-    width, height = blender_scene.render_resolution(course)
+    scene_render.set_probe(course, write_exr(tmp_path / "sky.exr", sky), (0.0, 0.0, 0.0))
+    scene_render.configure_render(course, "CYCLES", 16, 10)
+    width, height = scene_render.render_resolution(course)
     u, v, _ = world_to_camera_view(course, course.camera, Vector(ball))
     row, column = int((1.0 - v) * height), int(u * width)
     mirrored = read_render(course, tmp_path / "scene.exr")[row, column].mean()
-    blender_scene.make_materials_diffuse(course, 0.7)
+    scene_render.make_materials_diffuse(course, 0.7)
     diffuse = read_render(course, tmp_path / "diffuse.exr")[row, column].mean()
     assert mirrored > 3 * diffuse, (mirrored, diffuse)  # measured 20.2 against 3.7
 
@@ -117,5 +117,5 @@ def test_the_diffuse_override_takes_the_mirror_out_of_the_chrome_ball(course, tm
 def read_render(scene, path):
     from addon.core.probe_file import read_exr
 
-    blender_scene.render_exr(scene, str(path))
+    scene_render.render_exr(scene, str(path))
     return read_exr(str(path))[:, :, :3]

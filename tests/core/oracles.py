@@ -1,4 +1,4 @@
-"""Independent oracles for the core, written from README "The algorithm, exactly", never from the code.
+"""Independent oracles for the core, written from docs/algorithm.md, never from the code.
 
 Everything here is plain pixel sums in float64 over small images: no summed-area tables, no
 separable moments, nothing imported from addon.core. Each function names the rule it follows.

@@ -293,11 +293,12 @@ def test_a_probe_larger_than_free_memory_is_one_line_saying_how_much(tmp_path):
 
 def test_running_out_of_memory_while_extracting_is_one_line(monkeypatch, tmp_path, probe, capsys):
     from addon import cli
+    from addon.core import pipeline
 
     def exhausted(*arguments, **options):
         raise MemoryError("Unable to allocate 1.50 GiB for an array with shape (8192, 16384, 3) and data type float32")
 
-    monkeypatch.setattr(cli, "extract_lights", exhausted)
+    monkeypatch.setattr(pipeline, "extract_lights", exhausted)
     assert cli.main(["extract", str(probe), "-n", "4", "-o", str(tmp_path / "lights.json")]) == 1
     out, err = capsys.readouterr()
     assert out == "" and err == ("error: out of memory: Unable to allocate 1.50 GiB for an array with shape "

@@ -32,7 +32,8 @@ def rows(out):
 
 
 def brute_force_total(path):
-    """Σ L·Δω over every pixel, Δω = (2π/W)(π/H) sin θ at the pixel centre (README, "Pixel directions")."""
+    """Σ L·Δω over every pixel, Δω = (2π/W)(π/H) sin θ at the pixel centre (docs/light-list-format.md,
+    "Placing the lights in another renderer")."""
     pixels = np.asarray(read_probe_pixels(path), np.float64)[:, :, :3]
     height, width = pixels.shape[:2]
     theta = np.pi * (np.arange(height) + 0.5) / height

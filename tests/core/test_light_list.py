@@ -1,4 +1,4 @@
-"""The light-list JSON (README "Light-list JSON"): its fields, atomic writing and the reader's checks."""
+"""The light-list JSON (docs/light-list-format.md): its fields, atomic writing and the reader's checks."""
 
 import json
 import os

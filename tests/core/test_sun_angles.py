@@ -89,7 +89,7 @@ def test_an_unknown_rule_is_refused():
 @given(st.floats(0.0, np.pi))
 def test_a_soft_suns_strength_is_its_light_times_the_mean_cosine_over_its_cone(angle):
     """A Blender sun of Strength S and angle 2a has uniform radiance S / (pi sin^2 a) over its cone
-    (README), so its light summed over directions is S times the cone's solid angle over pi sin^2 a;
+    (docs/algorithm.md), so its light summed over directions is S times the cone's solid angle over pi sin^2 a;
     sun_strength must make that sum the light's own. The sum is integrated here by the midpoint rule
     over the cone's polar angle, independently of sun_strength's closed form."""
     half = angle / 2.0

@@ -5,28 +5,25 @@ import time
 import bpy
 
 from ...core.color import luminance
-from ...core.extract import extract_lights
-from ...core.horizon import horizon_is_a_row
-from ...core.irradiance import CoarseCells, cached_probe_irradiance, irradiance_error
 from ...core.light_list import light_list_document
-from ...core.mapping import rotation_euler_degrees
+from ...core.pipeline import world_lights
 from ...core.probe import ProbeError
-from ...core.world_mix import MapSource, mix_world_maps
+from ...core.world_mix import MapSource
 from ..lamps import constellation_lamps, constellation_world, create_constellation
 from ..preview import show_region_preview
-from ..properties import CORE_METHODS, LIGHT_OPTION_NAMES, SUN_ANGLE_RULES, light_options
+from ..properties import LIGHT_OPTION_NAMES, light_options
 from ..render_settings import set_constellation_render_settings, uses_light_tree
 from ..rig import build_rig, followable_hdri, remove_rotation_offset
-from ..world_probe import branches_note, find_world_probe, read_probe_pixels
+from ..world_probe import branches_note, find_world_probe, read_world_image
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
 
 class WORLD_OT_median_cut_lights(bpy.types.Operator):
     """Replace the world's lighting by sun lamps placed with Debevec's median cut of its HDRI.
 
-    Properties: count (number of lamps, 1 to the image's pixel count), method ('MEDIAN_CUT'
-    or 'VARIANCE', the region split), horizon_split (cut at the world's horizon first), shadow_softness
-    ('HARD': angle 0; 'REGION': each region's angular diameter; 'SPREAD': the cone its light is
+    Properties: count (number of lamps, 1 to the image's pixel count), method ('median-cut'
+    or 'variance', the region split), horizon_split (cut at the world's horizon first), shadow_softness
+    ('hard': angle 0; 'region': each region's angular diameter; 'spread': the cone its light is
     spread over; both times angle_scale),
     hide_world_lighting (world stays visible to the camera only), keep_glossy (the world also
     lights glossy reflections and the lamps then light diffuse only), light_sampling ('UNIFORM':
@@ -51,60 +48,68 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
     def execute(self, context):
         started = time.perf_counter()
         scene = context.scene
-        progress = _Progress(context)
         try:
-            probe = find_world_probe(scene.world)
-            progress.update(0.05)
-            pixels = {hdri.image: None for hdri in probe.hdris}  # each image read once, however often it is used
-            for image in pixels:
-                pixels[image] = read_probe_pixels(image)
-            progress.update(0.5)
-            world_map = mix_world_maps([MapSource(pixels[hdri.image].radiance, hdri.strength, hdri.lookup_matrix,
-                                                  hdri.texture.interpolation) for hdri in probe.hdris],
-                                       probe.constant_rgb)
-            horizon_split = self.horizon_split and horizon_is_a_row(world_map.lookup_matrix) and self.count > 1
-            cells = CoarseCells(*world_map.radiance.shape[:2])  # filled while the lights are summed
-            light_set = extract_lights(world_map.radiance, self.count, method=CORE_METHODS[self.method],
-                                       rotation_euler_deg=rotation_euler_degrees(world_map.lookup_matrix),
-                                       lookup_matrix=world_map.lookup_matrix, strength_scale=world_map.strength_scale,
-                                       horizon_split=horizon_split, irradiance_cells=cells)
-            progress.update(0.9)
-            probe_irradiance = cached_probe_irradiance(world_map.radiance, key=_irradiance_key(probe, pixels),
-                                                       cells=cells)
-            quality = irradiance_error(probe_irradiance, light_set, lookup_matrix=world_map.lookup_matrix)
+            probe, pixels, made = self.world_lights(context)
         except ProbeError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         except MemoryError as error:  # NumPy's message says how much it needed
             self.report({"ERROR"}, f"Out of memory: {error or 'the world image needs more memory than is free'}")
             return {"CANCELLED"}
+        document = _light_list(probe, pixels, made, self)
+        followed, budget = self.replace_lamps(scene, probe, made, document)
+        if self.preview:
+            show_region_preview(made.world_map.radiance, made.light_set)
+        self.report_outcome(probe, made, followed, budget, time.perf_counter() - started)
+        return {"FINISHED"}
+
+    def world_lights(self, context):
+        """(WorldProbe, {image: ProbePixels}, pipeline.WorldLights) of the scene's world, with progress shown."""
+        progress = _Progress(context)
+        try:
+            probe = find_world_probe(context.scene.world)
+            progress.update(0.05)
+            pixels = {hdri.image: None for hdri in probe.hdris}  # each image read once, however often it is used
+            for image in pixels:
+                pixels[image] = read_world_image(image)
+            progress.update(0.5)
+            sources = [MapSource(pixels[hdri.image].radiance, hdri.strength, hdri.lookup_matrix,
+                                 hdri.texture.interpolation) for hdri in probe.hdris]
+            made = world_lights(sources, self.count, self.method, self.horizon_split, probe.constant_rgb,
+                                irradiance_key=_irradiance_key(probe, pixels))
+            return probe, pixels, made
         finally:
             progress.end()
-        document = _light_list(probe, pixels, world_map, light_set, quality, self)
+
+    def replace_lamps(self, scene, probe, made, document):
+        """The new constellation in place of the last one, with its render settings, rig and world
+        visibility; the HDRI the rig follows (None where no rig can follow this world) and EEVEE's shadow budget."""
         previous_world = constellation_world(scene)
         if previous_world is not None and previous_world != probe.world:
             restore_world_lighting(previous_world)  # the scene's world was swapped since the last run
             remove_rotation_offset(previous_world)
         world_in_reflections = self.hide_world_lighting and self.keep_glossy
-        collection = create_constellation(scene, light_set, SUN_ANGLE_RULES[self.shadow_softness], self.angle_scale,
-                                          document, in_reflections=not world_in_reflections, world=probe.world)
+        collection = create_constellation(scene, made.light_set, self.shadow_softness, self.angle_scale, document,
+                                          in_reflections=not world_in_reflections, world=probe.world)
+        light_tree = uses_light_tree(self.light_sampling, made.light_set,
+                                     world_lights=world_in_reflections or not self.hide_world_lighting)
         budget = set_constellation_render_settings(scene, constellation_lamps(collection),
-                                                   [light.strength for light in light_set.lights],
-                                                   cycles_light_tree=uses_light_tree(
-                                                       self.light_sampling, light_set, world_lights=world_in_reflections
-                                                       or not self.hide_world_lighting))
+                                                   [light.strength for light in made.light_set.lights],
+                                                   cycles_light_tree=light_tree)
         followed = followable_hdri(probe)
         if followed is not None:
-            build_rig(scene, collection, probe.world, followed, light_set)
+            build_rig(scene, collection, probe.world, followed, made.light_set)
         else:
             remove_rotation_offset(probe.world)
         if self.hide_world_lighting:
             hide_world_lighting(probe.world, keep_glossy=self.keep_glossy)
         else:
             restore_world_lighting(probe.world)
-        if self.preview:
-            show_region_preview(world_map.radiance, light_set)
-        if self.horizon_split and not horizon_split:
+        return followed, budget
+
+    def report_outcome(self, probe, made, followed, budget, seconds):
+        """The warnings this constellation deserves, then what was made."""
+        if self.horizon_split and not made.horizon_split:
             self.report({"WARNING"}, "No horizon split: " + ("one lamp cannot be split" if self.count == 1 else
                                                                "the world's Mapping tilts its up axis, so the horizon "
                                                                "is no row of the HDRI"))
@@ -112,20 +117,22 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             self.report({"WARNING"}, "These lamps do not follow later changes of the world (a rig follows one HDRI, "
                                      "and this world mixes several HDRIs or colours): run Create Lights again after "
                                      "changing it")
-        if not all(budget.shadowed):
-            self.report({"WARNING"}, f"EEVEE can shadow {sum(budget.shadowed)} of these {len(budget.shadowed)} suns "
+        shadowed = budget.shadowed
+        if not all(shadowed):
+            self.report({"WARNING"}, f"EEVEE can shadow {sum(shadowed)} of these {len(shadowed)} suns "
                                      f"in its largest shadow pool ({budget.pool_mb} MB): the dimmest cast none")
-        irradiance = float(luminance(light_set.total_rgb))
-        self.report({"INFO"}, f"Created {len(light_set.lights)} lights from {_describe(probe)} in "
-                              f"{time.perf_counter() - started:.2f} s; total irradiance {irradiance:.4g} W/m²; "
+        irradiance = float(luminance(made.light_set.total_rgb))
+        quality = made.irradiance_error
+        self.report({"INFO"}, f"Created {len(made.light_set.lights)} lights from {_describe(probe)} in "
+                              f"{seconds:.2f} s; total irradiance {irradiance:.4g} W/m²; "
                               f"irradiance error rms {quality['rms']:.2%}, max {quality['max']:.2%}")
-        return {"FINISHED"}
 
 
-def _light_list(probe, pixels, world_map, light_set, quality, options):
+def _light_list(probe, pixels, made, options):
     """The light-list document of a run: its source is the image whose grid the map has; a mix
     lists every image under blender.sources, a Light Path split under blender.light_path. The
     operator's ``options`` are kept for Update."""
+    world_map = made.world_map
     main = next(hdri for hdri in probe.hdris if pixels[hdri.image].radiance.shape[:2] == world_map.radiance.shape[:2])
     blender = {"world": probe.world.name, "image": main.image.name, "reader": pixels[main.image].reader,
                "lookup_matrix": world_map.lookup_matrix.tolist(), "shadow_softness": options.shadow_softness,
@@ -139,10 +146,9 @@ def _light_list(probe, pixels, world_map, light_set, quality, options):
         blender["uniform_rgb"] = list(probe.constant_rgb)
     if probe.branches:
         blender["light_path"] = list(probe.branches)
-    return light_list_document(light_set, pixels[main.image].source_path, pixels[main.image].sha256,
-                               extra={"irradiance_error": quality, "blender": blender},
-                               sun_angle_rule=SUN_ANGLE_RULES[options.shadow_softness],
-                               sun_angle_scale=options.angle_scale)
+    return light_list_document(made.light_set, pixels[main.image].source_path, pixels[main.image].sha256,
+                               extra={"irradiance_error": made.irradiance_error, "blender": blender},
+                               sun_angle_rule=options.shadow_softness, sun_angle_scale=options.angle_scale)
 
 
 def _irradiance_key(probe, pixels):

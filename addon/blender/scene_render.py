@@ -1,4 +1,4 @@
-"""The Blender side of a comparison: put a probe in the world, light by lamps, render to EXR.
+"""The Blender side of a comparison's render: put a probe in the world, light by lamps, render to EXR.
 
 Each render starts from a fresh load of the scene file, so whatever one variant did (lamps,
 a changed world, a failed operator) cannot leak into the next.
@@ -137,14 +137,11 @@ def make_materials_diffuse(scene, albedo):
             obj.data.materials.append(material)
 
 
-OPERATOR_METHODS = {"median-cut": "MEDIAN_CUT", "variance": "VARIANCE"}
-
-
 def add_lamps(scene, count, method, horizon_split, shadow_softness, angle_scale, keep_glossy):
     """Run the add-on's operator on the scene's world; (seconds it took, its light-list document).
 
-    ``angle_scale`` is None for HARD shadows, which have no angle to scale."""
-    options = {"count": count, "method": OPERATOR_METHODS[method], "horizon_split": horizon_split,
+    ``angle_scale`` is None for hard shadows, which have no angle to scale."""
+    options = {"count": count, "method": method, "horizon_split": horizon_split,
                "shadow_softness": shadow_softness, "keep_glossy": keep_glossy}
     if angle_scale is not None:
         options["angle_scale"] = angle_scale

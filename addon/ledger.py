@@ -1,7 +1,12 @@
-"""One comparison run per --out folder at a time.
+"""The ledger of an output folder: what the runs of compare.py (results.json) or extract-many
+(summary.json) made there, so that an interrupted run resumes and a second one does nothing.
 
-Two runs on one folder would each rewrite results.json from their own memory and lose the
-other's renders, so a run holds an operating-system lock on ``--out/.compare.lock``: flock
+The ledger is rewritten whole and atomically after every item, so a run lost midway loses at
+most the item in progress. A file that is not a ledger of the same kind is refused, not
+overwritten: it may be the user's.
+
+Two runs on one folder would each rewrite the ledger from their own memory and lose the
+other's work, so a run holds an operating-system lock on ``FOLDER/.compare.lock``: flock
 on Linux and macOS, msvcrt.locking on Windows (where Blender runs too). The operating system
 drops the lock when its process ends, even when it is killed (Ctrl+C ends a run at once),
 so there are no stale locks to guess about. The file holds the holder's process id, host
@@ -9,14 +14,55 @@ and start time, which is how a refused run names the other one; it is removed wh
 run ends.
 """
 
+import contextlib
 import datetime
 import json
 import os
 import socket
 import sys
 
+from .core.light_list import read_earlier_json, write_json_atomically
+
 LOCK_NAME = ".compare.lock"
 WINDOWS_LOCK_OFFSET = 1 << 30  # msvcrt locks bytes; this one is past the text, which stays readable
+
+
+class LedgerError(Exception):
+    """The output folder cannot be used as asked; the message is the whole line shown (exit 2)."""
+
+
+class Ledger:
+    """The ledger file ``name`` in ``folder``, of runs that ``what`` names ("comparison run")."""
+
+    def __init__(self, folder, name, what):
+        self.folder, self.path, self.what = folder, os.path.join(folder, name), what
+
+    @contextlib.contextmanager
+    def held(self):
+        """Hold the folder for one run (made if needed): a second run is refused while this one goes on."""
+        try:
+            os.makedirs(self.folder, exist_ok=True)
+            with FolderLock(self.folder, self.what):
+                yield self
+        except FolderInUse as error:
+            raise LedgerError(str(error)) from None
+
+    def earlier(self, force, is_ours, kind):
+        """The document an earlier run left (None where there is none, and with ``force``). LedgerError
+        where it cannot be read, or ``is_ours(document)`` says it is not ``kind`` ("a summary of
+        extract-many")."""
+        if force or not os.path.isfile(self.path):
+            return None
+        try:
+            document = read_earlier_json(self.path)
+        except ValueError as error:
+            raise LedgerError(str(error)) from None
+        if not is_ours(document):
+            raise LedgerError(f"{self.path} is not {kind}; pass --force to replace it or choose another --out")
+        return document
+
+    def write(self, document):
+        write_json_atomically(self.path, document)
 
 
 class FolderInUse(Exception):

@@ -1,0 +1,115 @@
+"""The one step from a world's maps to its lights and their light list.
+
+The command line reads probe files and the add-on reads a world's images; from their pixels
+on, both go the same way: mix the maps into one world map, cut it into lights, measure the
+lights' irradiance error, and describe them as a light-list document.
+"""
+
+import os
+import time
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .extract import extract_lights
+from .horizon import horizon_is_a_row
+from .irradiance import CoarseCells, ProbeIrradiance, cached_probe_irradiance, irradiance_error
+from .light_list import light_list_document
+from .lights import LightSet
+from .mapping import rotation_euler_degrees
+from .probe import prepare_radiance
+from .probe_file import file_sha256, read_probe_pixels
+from .sphere import euler_xyz_matrix
+from .world_mix import MapSource, WorldMap, mix_world_maps
+
+
+@dataclass
+class WorldLights:
+    """The lights of a world map, their irradiance error, and whether the horizon split asked for was
+    made (it needs a lookup that keeps the up axis, and two lights)."""
+    world_map: WorldMap
+    light_set: LightSet
+    irradiance_error: dict
+    horizon_split: bool
+
+
+def world_lights(sources, count, method, horizon_split=False, constant_rgb=(0.0, 0.0, 0.0), strength=1.0,
+                 rotation_euler_deg=None, irradiance_key=None):
+    """Mix ``sources`` (world_mix.MapSource) and a uniform ``constant_rgb`` into one map and cut it into
+    ``count`` lights by ``method``. ``strength`` scales the whole world; ``rotation_euler_deg`` is the
+    rotation the light list records (by default the one the map's lookup holds); ``irradiance_key``
+    names the map's pixels for the irradiance cache (none: measured afresh)."""
+    world = mix_world_maps(sources, constant_rgb)
+    split = horizon_split and count > 1 and horizon_is_a_row(world.lookup_matrix)
+    if rotation_euler_deg is None:
+        rotation_euler_deg = rotation_euler_degrees(world.lookup_matrix)
+    cells = CoarseCells(*world.radiance.shape[:2])  # filled in extract_lights' own sweep over the image
+    light_set = extract_lights(world.radiance, count, method=method, rotation_euler_deg=rotation_euler_deg,
+                               lookup_matrix=world.lookup_matrix, strength_scale=strength * world.strength_scale,
+                               horizon_split=split, irradiance_cells=cells)
+    if irradiance_key is None:
+        probe_irradiance = ProbeIrradiance(cells=cells)
+    else:
+        probe_irradiance = cached_probe_irradiance(world.radiance, key=irradiance_key, cells=cells)
+    error = irradiance_error(probe_irradiance, light_set, lookup_matrix=world.lookup_matrix)
+    return WorldLights(world, light_set, error, split)
+
+
+@dataclass(frozen=True)
+class ExtractionOptions:
+    """How probe files become lights: the settings the extract commands share."""
+    count: int = 64
+    method: str = "median-cut"
+    rotation: tuple = (0.0, 0.0, 0.0)  # a Mapping node's XYZ Euler rotation, degrees
+    strength: float = 1.0  # the Background strength
+    horizon_split: bool = False
+    sun_angle: str = "region"  # a lights.SUN_ANGLE_RULES name
+    angle_scale: float = 1.0
+    force_aspect: bool = False  # accept an image that is not 2:1
+
+    @classmethod
+    def of(cls, settings):
+        """The options named in ``settings``, a parsed command line or a dict."""
+        get = settings.get if isinstance(settings, dict) else lambda name: getattr(settings, name)
+        return cls(**{field.name: get(field.name) for field in fields(cls)})
+
+
+@dataclass
+class ProbeFileLights:
+    """What probe_file_lights made: the light list, the lights and the radiance they were cut from,
+    timings, and a warning to show (or None)."""
+    document: dict
+    light_set: LightSet
+    radiance: np.ndarray
+    seconds: dict  # read, extract
+    warning: str = None
+
+
+def probe_file_lights(probe_paths, weights, options, recorded=None):
+    """The light list of the probe files ``probe_paths`` lit together (their ``weights`` as a Mix or Add
+    Shader's), under ExtractionOptions ``options``. ``recorded``: the (path, sha256) the document gives each probe
+    where the files read are copies of them (a cluster worker's)."""
+    started = time.perf_counter()
+    lookup = euler_xyz_matrix(options.rotation)
+    sources = [MapSource(prepare_radiance(read_probe_pixels(path), options.force_aspect, name=path), weight, lookup)
+               for path, weight in zip(probe_paths, weights)]
+    loaded = time.perf_counter()
+    made = world_lights(sources, options.count, options.method, options.horizon_split, strength=options.strength,
+                        rotation_euler_deg=options.rotation)
+    warning = None
+    if options.horizon_split and not made.horizon_split:
+        warning = ("one light cannot be split at the horizon" if options.count == 1 else
+                   "--rotation tilts the world's up axis, so its horizon is no row of the image: no horizon split")
+    radiance = made.world_map.radiance
+    largest = next(k for k, source in enumerate(sources) if source.radiance.shape[:2] == radiance.shape[:2])
+    recorded = recorded or [(os.path.abspath(path), None) for path in probe_paths]
+    recorded = [(path, sha256 or file_sha256(read)) for (path, sha256), read in zip(recorded, probe_paths)]
+    extra = {"irradiance_error": made.irradiance_error}
+    if len(sources) > 1:
+        extra["sources"] = [{"path": path, "sha256": sha256, "weight": weight,
+                             "width": source.radiance.shape[1], "height": source.radiance.shape[0]}
+                            for (path, sha256), weight, source in zip(recorded, weights, sources)]
+    document = light_list_document(made.light_set, *recorded[largest], extra=extra, sun_angle_rule=options.sun_angle,
+                                   sun_angle_scale=options.angle_scale)
+    seconds = {"read": loaded - started, "extract": time.perf_counter() - loaded}
+    return ProbeFileLights(document, made.light_set, radiance, seconds, warning)
