@@ -5,6 +5,8 @@ code on every worker, and the input files sent to each worker that needs them on
 Imported only for --workers and --scheduler: Blender's own Python may lack dask, and the sequential
 paths never import it. No shared file system is assumed: a task gets its input files' bytes from
 the cluster, and its results come back to the client, which alone writes into the output folder.
+A worker keeps the files it got in its user's private input cache (``input_cache``), where a copy
+is trusted for its content, never for its name or size: a render farm's folders are often shared.
 """
 
 import contextlib
@@ -13,20 +15,31 @@ import logging
 import os
 import secrets
 import socket
+import stat
 import sys
 import tempfile
 
-from .core.output_file import write_bytes_atomically
+from .core.probe_file import file_sha256
 
 ADDON_FOLDER = os.path.dirname(os.path.abspath(__file__))
 REPO_ROOT = os.path.dirname(ADDON_FOLDER)
-INPUT_CACHE = "median-cut-lights-inputs"  # per host, under the temporary folder: copies named by content hash
+CACHE_NAME = "median-cut-lights"  # the input cache: <cache home>/median-cut-lights/inputs/<sha256>/<file name>
+OWNERS_AND_MODES = hasattr(os, "getuid")  # Windows has neither to check; its profile folders are the user's
+SET_CACHE_HOME = "set XDG_CACHE_HOME on that worker to a folder of its user's own"
 WORKER_WAIT_SECONDS = 60  # how long an existing cluster may take to show its first worker
 TASKS_PER_WORKER = 2  # submitted ahead of the results: every worker stays busy, the scheduler holds few inputs
 
 
 class ClusterError(Exception):
     """The cluster cannot be used as asked; the message is the whole line shown to the user (exit 2)."""
+
+
+class InputCacheError(ClusterError):
+    """A worker cannot keep its input files where no other user can change them; one line naming the folder."""
+
+
+log = logging.getLogger(__name__)
+_verified = {}  # path in the input cache: its identity (os.lstat) when this process found it of its hash
 
 
 def add_cluster_options(parser, task, tasks):
@@ -107,6 +120,8 @@ def identities(client, identify):
     cannot run it (no bpy or no add-on there: started from another folder or environment)."""
     try:
         return client.run(identify)
+    except InputCacheError:
+        raise  # the worker's own line, naming its host and folder
     except Exception as error:
         raise ClusterError(f"a worker cannot work for this run ({type(error).__name__}: {error}); start the workers "
                            "from the project's folder and environment (README, 'On a cluster')") from None
@@ -137,11 +152,13 @@ def thread_shares(found):
 
 
 def worker_basics():
-    """What every worker tells about itself: its host, the cores it may use, and its code version."""
+    """What every worker tells about itself: its host, the cores it may use, and its code version;
+    InputCacheError when it cannot keep input files, so that the run stops before any work is given."""
     try:
         cores = len(os.sched_getaffinity(0))  # as taskset or a batch system left them
     except AttributeError:  # Windows, macOS
         cores = os.cpu_count() or 1
+    input_cache()
     return {"host": socket.gethostname(), "cores": cores, "code": code_version()}
 
 
@@ -182,15 +199,121 @@ class Inputs:
 
 
 def local_copy(name, sha256, data):
-    """A file with ``data`` on this worker's host, named ``name``, written once per host (found again by
-    its content hash), so that programs that read files by path can read it."""
-    path = os.path.join(tempfile.gettempdir(), INPUT_CACHE, sha256, name)
-    if not (os.path.isfile(path) and os.path.getsize(path) == len(data)):
-        if hashlib.sha256(data).hexdigest() != sha256:
-            raise OSError(f"the bytes of {name} arrived damaged")
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        write_bytes_atomically(path, data)
+    """A file with ``data`` on this worker's host, named ``name``, in this user's input cache (found again
+    by its content hash, so written once per host), so that programs that read files by path can read it.
+    A copy found there is hashed the first time this process uses it, and written again from ``data``,
+    with a warning, when it is not that file; InputCacheError when the cache cannot be used."""
+    path = os.path.join(_private_folder(os.path.join(input_cache(), sha256)), name)
+    try:
+        found = os.lstat(path)
+    except FileNotFoundError:
+        found = _write_copy(path, sha256, data)
+    else:
+        if _verified.get(path) == _identity(found):
+            return path
+        problem = _copy_problem(path, found, sha256)
+        if problem:
+            log.warning("%s on %s was not the input file of its hash (%s); written again from the bytes the "
+                        "cluster sent", path, socket.gethostname(), problem)
+            found = _write_copy(path, sha256, data)
+    _verified[path] = _identity(found)
     return path
+
+
+def input_cache():
+    """This user's input cache folder on this host, made where missing: ``$XDG_CACHE_HOME/median-cut-lights/
+    inputs``, else ``~/.cache/median-cut-lights/inputs``, else (a user without a home folder, as a service
+    account may be) ``<temporary folder>/median-cut-lights-<uid>/inputs``. The cache home or temporary
+    folder is taken as the user set it up (a link to a scratch disk is followed); the folders below it must
+    be this user's own, not symbolic links, and closed to others (InputCacheError otherwise; a mode of ours
+    that lets others in is narrowed to 0700 with a warning). In a shared temporary folder that is enough:
+    its sticky bit lets no one else rename or remove our folder."""
+    home = os.environ.get("XDG_CACHE_HOME", "")
+    if not os.path.isabs(home):  # unset, or relative: ignored, as the XDG specification asks
+        user_home = os.path.expanduser("~")
+        home = os.path.join(user_home, ".cache") if os.path.isabs(user_home) and os.path.isdir(user_home) else ""
+    base, first = (home, CACHE_NAME) if home else (tempfile.gettempdir(), f"{CACHE_NAME}-{os.getuid()}")
+    try:
+        os.makedirs(base, 0o700, exist_ok=True)
+    except OSError as error:
+        raise _refused(base, f"cannot be made ({error.strerror or error})", SET_CACHE_HOME,
+                       what="the input cache's home") from None
+    base = os.path.realpath(base)
+    mode = os.stat(base).st_mode
+    if OWNERS_AND_MODES and mode & stat.S_IWOTH and not mode & stat.S_ISVTX:
+        raise _refused(base, "may be written by anyone, who could replace the cache in it", SET_CACHE_HOME,
+                       what="the input cache's home")
+    return _private_folder(os.path.join(_private_folder(os.path.join(base, first)), "inputs"))
+
+
+def _private_folder(path):
+    """``path``, a folder made where missing, checked to be this user's only (as ``input_cache`` says)."""
+    try:
+        os.mkdir(path, 0o700)
+    except FileExistsError:
+        pass
+    except OSError as error:
+        raise _refused(path, f"cannot be made ({error.strerror or error})", SET_CACHE_HOME) from None
+    found = os.lstat(path)
+    if stat.S_ISLNK(found.st_mode):
+        raise _refused(path, "is a symbolic link")
+    if not stat.S_ISDIR(found.st_mode):
+        raise _refused(path, "is not a folder")
+    if OWNERS_AND_MODES:
+        if found.st_uid != os.getuid():
+            raise _refused(path, f"belongs to another user (uid {found.st_uid}, this worker runs as {os.getuid()})")
+        if stat.S_IMODE(found.st_mode) & 0o077:
+            os.chmod(path, 0o700)
+            log.warning("the input cache folder %s on %s was open to other users (%s); made private (0700)", path,
+                        socket.gethostname(), stat.filemode(found.st_mode))
+    return path
+
+
+def _refused(folder, why, remedy=f"remove it or {SET_CACHE_HOME}", what="the input cache folder"):
+    """The one line a worker shows for a folder of its input cache that it may not use."""
+    return InputCacheError(f"{what} {folder} on {socket.gethostname()} {why}; {remedy}")
+
+
+def _identity(found):
+    """What changes when a file at a path is replaced or written to."""
+    return found.st_dev, found.st_ino, found.st_size, found.st_mtime_ns
+
+
+def _copy_problem(path, found, sha256):
+    """Why the file at ``path`` (``found``: its os.lstat) is not a copy to trust as the file of ``sha256``;
+    None when it is. Another user's file, or one with other names, could be changed after it was hashed."""
+    if not stat.S_ISREG(found.st_mode):
+        return "not a regular file"
+    if OWNERS_AND_MODES and found.st_uid != os.getuid():
+        return f"owned by uid {found.st_uid}"
+    if found.st_nlink != 1:
+        return f"{found.st_nlink} hard links to it"
+    if file_sha256(path) != sha256:
+        return "other contents"
+    return None
+
+
+def _write_copy(path, sha256, data):
+    """Write ``data`` to ``path`` through a new private file in its folder renamed over whatever is there;
+    the new file's os.fstat. Two processes filling the cache at once both leave a whole copy, and a planted
+    link or FIFO is replaced, not written through. (write_bytes_atomically would write through them, and
+    give the new file a replaced file's owner: right for a user's output file, wrong here.)"""
+    if hashlib.sha256(data).hexdigest() != sha256:
+        raise OSError(f"the bytes of {os.path.basename(path)} arrived damaged")
+    try:
+        handle, temporary = tempfile.mkstemp(prefix=".tmp-", dir=os.path.dirname(path))
+        try:
+            with os.fdopen(handle, "wb") as stream:
+                stream.write(data)
+                stream.flush()
+                written = os.fstat(stream.fileno())
+            os.replace(temporary, path)
+        except BaseException:
+            os.unlink(temporary)
+            raise
+    except OSError as error:
+        raise InputCacheError(f"cannot write {path} on {socket.gethostname()} ({error.strerror or error})") from None
+    return written
 
 
 def run_tasks(client, jobs, submit, finished):
