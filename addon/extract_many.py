@@ -17,7 +17,6 @@ import io
 import os
 import socket
 import sys
-import tempfile
 import time
 from types import SimpleNamespace
 
@@ -144,21 +143,21 @@ def extract_probe(read_path, recorded_path, sha256, settings):
 
 
 def extract_task(name, sha256, data, recorded_path, settings, threads):
-    """Runs on a worker: ``extract_probe`` on a temporary copy of the shipped bytes, on the worker's
-    share of its machine's cores (``threads``: {host: threads per worker}); a bad probe is a result
-    ({"failure": why}), not an exception, so that Dask does not try it again."""
+    """Runs on a worker: ``extract_probe`` on the worker's copy of the shipped bytes (cluster.local_copy), on
+    the worker's share of its machine's cores (``threads``: {host: threads per worker}); a bad probe is a
+    result ({"failure": why}), not an exception, so that Dask does not try it again, and so is an input
+    cache the worker may not use (the probe is tried again next run)."""
+    from . import cluster
+
     limit_threads(threads.get(socket.gethostname(), thread_count()))
-    suffix = os.path.splitext(name)[1]
-    handle, path = tempfile.mkstemp(prefix="median-cut-lights-probe-", suffix=suffix)
     try:
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-        try:
-            return extract_probe(path, recorded_path, sha256, settings)
-        except ProbeError as error:
-            return {"failure": str(error).replace(path, recorded_path)}
-    finally:
-        os.unlink(path)
+        path = cluster.local_copy(name, sha256, data)
+    except cluster.InputCacheError as error:
+        return {"failure": str(error), "bad_probe": False}
+    try:
+        return extract_probe(path, recorded_path, sha256, settings)
+    except ProbeError as error:
+        return {"failure": str(error).replace(path, recorded_path)}
 
 
 def new_entry(probe, path, sha256, settings):
