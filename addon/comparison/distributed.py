@@ -89,17 +89,20 @@ def render_task(job, scene_data, probe_data):
     import distributed
 
     start = time.perf_counter()
-    scene = cluster.local_copy(*job["scene"], scene_data)
-    probe = cluster.local_copy(*job["probe"], probe_data)
+    threads = job["threads"].get(socket.gethostname(), 0)
+    where = {"worker": distributed.get_worker().address, "host": socket.gethostname(), "threads": threads}
+    try:
+        scene = cluster.local_copy(*job["scene"], scene_data)
+        probe = cluster.local_copy(*job["probe"], probe_data)
+    except cluster.InputCacheError as error:  # a result, not an exception: one line, and not tried again
+        return not_rendered(where, str(error))
     copied = time.perf_counter()
     process = render_process()
     found = {"blender": process.blender, "code": worker_code_version()}
-    threads = job["threads"].get(socket.gethostname(), 0)
-    where = {"worker": distributed.get_worker().address, "host": socket.gethostname(), "threads": threads}
     if found != job["expected"]:
-        return {"fields": {}, "exr": None, "lights": None, "cluster": where,
-                "failure": f"this worker runs Blender {found['blender']} with add-on code {found['code']}, the run "
-                           f"Blender {job['expected']['blender']} with {job['expected']['code']}; {SAME_ENVIRONMENT}"}
+        return not_rendered(where, f"this worker runs Blender {found['blender']} with add-on code {found['code']}, "
+                                   f"the run Blender {job['expected']['blender']} with {job['expected']['code']}; "
+                                   f"{SAME_ENVIRONMENT}")
     variant = job["variant"]
     try:
         result = process.render({**job["settings"], "variant": {**variant, "probe": probe}, "probe": variant["probe"],
@@ -110,6 +113,11 @@ def render_task(job, scene_data, probe_data):
     where.update(copy_seconds=round(copied - start, 3), process_seconds=round(result.pop("seconds"), 3),
                  task_seconds=round(time.perf_counter() - start, 3))
     return {**result, "cluster": where}
+
+
+def not_rendered(where, failure):
+    """render_task's result for a variant this worker cannot make."""
+    return {"fields": {}, "exr": None, "lights": None, "cluster": where, "failure": failure}
 
 
 def render_on_cluster(todo, options, ledger, labels, progress, resolution, stream):
