@@ -3,14 +3,17 @@
 Pictures are the PNGs next to it in --out (referenced by relative path, so the folder is the
 unit to copy); plots are inline SVG drawn here, so the page depends on nothing but a browser.
 
-The page is report.html beside this file, filled in by string.Template (Blender's Python has no
-template library) from the fragments below. Every value is escaped on its way into a template, by
-``escaped`` alone; only what a template here produced (Markup) goes in as it is.
+All the markup is in report.html beside this file: the page, then the fragments it is built of,
+filled in by string.Template (Blender's Python has no template library). Every value is escaped
+on its way into a template, by ``escaped`` alone; only what a template produced (Markup) goes in
+as it is.
 """
 
+import functools
 import html
 import math
 import os
+import re
 from string import Template
 
 from ..core.extract import METHODS
@@ -19,70 +22,11 @@ from .imaging import ERROR_DECADES, VIRIDIS
 from .model import ENGINES, n_of, regions_key, regions_order, render_name, row_name, row_of, row_order, rows_of
 
 PAGE = "index.html"
-PAGE_TEMPLATE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "report.html")
+TEMPLATES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "report.html")
+FRAGMENT = re.compile(r"^<!-- fragment: ([a-z_]+) -->\n", re.MULTILINE)
 WORLD_COLORS = {"CYCLES": "#1f77b4", "EEVEE": "#17becf"}
 LAMP_COLORS = ("#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#7f7f7f", "#aec7e8")
 NO_VALUE = "–"  # an en dash: a table cell with nothing to show, or the reference's N
-
-FAILED = Template('<span class="failed">$text</span>')
-FAILED_PARAGRAPH = Template('<p class="failed">$text</p>')
-NOTE = Template('<p class="note">$text</p>')
-HEADER_CELL = Template("<th>$text</th>")
-DATA_CELL = Template("<td>$content</td>")
-
-PROBE_SECTION = Template("""<h2 id="$label">$name</h2>
-<p class="note">$path$size; all pictures of this probe share one exposure (&times;$exposure).</p>
-$overlays$overlay_error
-$grid
-$table
-<div class="plots">
-$plots
-</div>""")
-PROBE_SIZE = Template(", ${width}&times;${height}")
-OVERLAYS = Template('<h3>$method regions$horizon and lamp positions</h3><div class="overlays">\n$figures\n</div>\n')
-OVERLAY_FIGURE = Template('<figure><img src="$path" alt="$regions regions for $count lamps">'
-                          "<figcaption>$count regions; green crosses mark the lamps</figcaption></figure>")
-
-GRID = Template("""<h3>Renders and their error against the reference</h3>
-<table class="grid"><tr><th class="text">method</th>$columns</tr>
-$rows
-</table>""")
-GRID_REFERENCE_ROW = Template('<tr><th class="text">reference<br>Cycles, $samples spp</th>'
-                              '<td colspan="$span" style="text-align:left">'
-                              '<div style="width:45%">$cell</div></td></tr>')
-GRID_ENGINE_ROW = Template('<tr><th class="text group" colspan="$span">$engine</th></tr>')
-GRID_ROW = Template('<tr><th class="text">$name$samples</th>$cells</tr>')
-GRID_SAMPLES = Template("<br>$samples $unit")
-RENDER_FIGURE = Template('<figure><img src="$image" alt="$caption">$error_image<figcaption>$caption &middot; '
-                         '<a href="$exr">EXR</a>$light_list</figcaption></figure>')
-ERROR_IMAGE = Template('<img src="$path" alt="error of $caption">')
-LIGHT_LIST_LINK = Template(' &middot; <a href="$path">light list</a>')
-
-RESULTS_TABLE = Template("""<h3>Times and errors</h3>
-<table class="results"><tr><th class="text">method</th>$headers<th class="text">status</th></tr>
-$rows
-</table>""")
-RESULTS_ROW = Template('<tr><td class="text">$name</td>$cells<td class="text">$status</td></tr>')
-
-PLOT = Template('<svg xmlns="http://www.w3.org/2000/svg" width="$width" height="$height" role="img" '
-                'aria-label="$y_label against $x_label" style="font: 11px sans-serif">'
-                '<rect x="$left" y="$top" width="$frame_width" height="$frame_height" fill="none" stroke="#888"/>'
-                '<text x="$left" y="$title_y" style="font-weight: bold">$title</text>$ticks'
-                '<text x="$x_label_x" y="$x_label_y" text-anchor="middle">$x_label</text>'
-                '<text transform="translate(14 $y_label_y) rotate(-90)" text-anchor="middle">$y_label</text>'
-                "$series</svg>")
-X_TICK = Template('<line x1="$x" x2="$x" y1="$top" y2="$bottom" stroke="#eee"/>'
-                  '<text x="$x" y="$label_y" text-anchor="middle">$label</text>')
-Y_TICK = Template('<line x1="$left" x2="$right" y1="$y" y2="$y" stroke="#eee"/>'
-                  '<text x="$label_x" y="$label_y" text-anchor="end">$label</text>')
-DASHED = Template(' stroke-dasharray="5 3"')
-SERIES_LINE = Template('<polyline points="$points" fill="none" stroke="$color" stroke-width="2"$dash/>')
-MARKER = Template('<circle cx="$x" cy="$y" r="3.5" fill="$color"><title>$name: $x_value, $y_value</title></circle>')
-LEGEND_ENTRY = Template('<line x1="$x" x2="$line_end" y1="$line_y" y2="$line_y" stroke="$color" stroke-width="2"$dash/>'
-                        '<text x="$text_x" y="$y">$name</text>')
-
-SCALE_STOP = Template('<stop offset="$offset" stop-color="rgb($red,$green,$blue)"/>')
-SCALE_LABEL = Template('<text x="$x" y="44" text-anchor="middle">$percent%</text>')
 
 
 class Markup(str):
@@ -94,9 +38,21 @@ def escaped(value):
     return value if isinstance(value, Markup) else Markup(html.escape(str(value), quote=True))
 
 
+@functools.cache
+def templates():
+    """{name: Template} of report.html: the page, then each fragment after its ``<!-- fragment: name -->``
+    line. Read on first use, so that importing this module needs no file."""
+    with open(TEMPLATES, encoding="utf-8") as stream:
+        text = stream.read()
+    parts = FRAGMENT.split(text)
+    return {"page": Template(parts[0]), **{name: Template(body.removesuffix("\n"))
+                                           for name, body in zip(parts[1::2], parts[2::2])}}
+
+
 def render(template, **values):
-    """``template`` filled in, every value escaped (see escaped): only Markup can add markup."""
-    return Markup(template.substitute({name: escaped(value) for name, value in values.items()}))
+    """The template named ``template`` filled in, every value escaped (see escaped): only Markup can add
+    markup."""
+    return Markup(templates()[template].substitute({name: escaped(value) for name, value in values.items()}))
 
 
 def joined(fragments, separator=""):
@@ -111,8 +67,6 @@ def write_page(out, document):
 
 def page(document):
     """The page of a results.json document: the same document, the same page (its date is the run's)."""
-    with open(PAGE_TEMPLATE, encoding="utf-8") as stream:
-        template = Template(stream.read())
     settings = document["settings"]
     renders = document["renders"]
     width, height = settings["resolution"]
@@ -121,12 +75,12 @@ def page(document):
     sections = [probe_section(probe, [e for e in renders if e["probe"] == probe["path"]], colors)
                 for probe in document["probes"]]
     return render(
-        template, scene=os.path.basename(document["scene"]),
+        "page", scene=os.path.basename(document["scene"]),
         materials=", every material a grey diffuse one" if settings.get("materials") == "diffuse" else "",
         engines=" and ".join(ENGINES[e] for e in settings.get("engines", ["CYCLES"])), width=width, height=height,
         rotation=" ".join(f"{angle:g}" for angle in settings["rotation"]), blender=settings["blender"],
         cpu_count=settings["cpu_count"], machine=settings["machine"], date=document.get("date", "an unknown date"),
-        failures=render(FAILED_PARAGRAPH, text=f"{failed} render(s) failed: see the tables below.") if failed else "",
+        failures=render("failed_paragraph", text=f"{failed} render(s) failed: see the tables below.") if failed else "",
         **error_scale(), probes=joined(sections, "\n"))
 
 
@@ -136,8 +90,8 @@ def probe_section(probe, entries, colors):
     for regions, figures in sorted(probe["overlays"].items(), key=lambda item: regions_order(item[0])):
         split, _, horizon = regions.partition("+")
         overlays.append(render(
-            OVERLAYS, method=METHODS[split].label, horizon=" cut at the horizon first" if horizon else "",
-            figures=joined((render(OVERLAY_FIGURE, path=path, regions=regions, count=count)
+            "overlays", method=METHODS[split].label, horizon=" cut at the horizon first" if horizon else "",
+            figures=joined((render("overlay_figure", path=path, regions=regions, count=count)
                             for count, path in sorted(figures.items(), key=lambda item: int(item[0]))), "\n")))
     overlay_error = probe.get("overlay_error")
     plots = [plot(series_of(entries, "n", colors), "N (samples per pixel or lamps)", "relative MSE",
@@ -149,10 +103,10 @@ def probe_section(probe, entries, colors):
              plot(irradiance_series(entries, colors), "N (lamps)", "irradiance error",
                   f"{name}: irradiance error against N", x_ticks_at_data=True)]
     return render(
-        PROBE_SECTION, label=probe["label"], name=name, path=probe["path"],
-        size=render(PROBE_SIZE, width=probe["width"], height=probe["height"]) if "width" in probe else "",
+        "probe_section", label=probe["label"], name=name, path=probe["path"],
+        size=render("probe_size", width=probe["width"], height=probe["height"]) if "width" in probe else "",
         exposure=f"{probe['exposure']:.4g}", overlays=joined(overlays),
-        overlay_error=render(FAILED_PARAGRAPH, text=f"No region overlay: {overlay_error}") if overlay_error else "",
+        overlay_error=render("failed_paragraph", text=f"No region overlay: {overlay_error}") if overlay_error else "",
         grid=image_grid(entries), table=results_table(entries), plots=joined(plots, "\n"))
 
 
@@ -174,30 +128,30 @@ def engine_groups(entries):
 def image_grid(entries):
     columns = sorted({n_of(e) for e in entries if e["method"] != "reference"})
     span = max(len(columns), 1) + 1
-    rows = [render(GRID_REFERENCE_ROW, samples=entry["samples"], span=span - 1, cell=cell(entry))
+    rows = [render("grid_reference_row", samples=entry["samples"], span=span - 1, cell=cell(entry))
             for entry in entries if entry["method"] == "reference"]
     for engine, engine_rows in engine_groups(entries):
-        rows.append(render(GRID_ENGINE_ROW, span=span, engine=ENGINES[engine]))
+        rows.append(render("grid_engine_row", span=span, engine=ENGINES[engine]))
         for row in engine_rows:
             by_n = {n_of(e): e for e in entries if row_of(e) == row}
             samples = next(iter(by_n.values()))["samples"]
             shown_samples = "" if row[1:] == ("world",) and engine == "CYCLES" else render(
-                GRID_SAMPLES, samples=samples, unit="spp" if engine == "CYCLES" else "samples")
-            cells = joined(render(DATA_CELL, content=cell(by_n[n]) if n in by_n else "") for n in columns)
-            rows.append(render(GRID_ROW, name=row_name(row), samples=shown_samples, cells=cells))
-    return render(GRID, columns=joined(render(HEADER_CELL, text=f"N = {n}") for n in columns), rows=joined(rows, "\n"))
+                "grid_samples", samples=samples, unit="spp" if engine == "CYCLES" else "samples")
+            cells = joined(render("data_cell", content=cell(by_n[n]) if n in by_n else "") for n in columns)
+            rows.append(render("grid_row", name=row_name(row), samples=shown_samples, cells=cells))
+    return render("grid", columns=joined(render("header_cell", text=f"N = {n}") for n in columns), rows=joined(rows, "\n"))
 
 
 def cell(entry):
     if entry["error"]:
-        return render(FAILED, text=f"failed: {entry['error']}")
+        return render("failed", text=f"failed: {entry['error']}")
     caption = f"{render_name(entry)}, {entry['render_seconds']:.1f} s"
     if entry["rel_mse"] is not None:
         caption += f", relMSE {entry['rel_mse']:.3g}"
-    return render(RENDER_FIGURE, image=entry["image"], caption=caption, exr=entry["exr"],
-                  error_image=render(ERROR_IMAGE, path=entry["error_image"], caption=caption)
+    return render("render_figure", image=entry["image"], caption=caption, exr=entry["exr"],
+                  error_image=render("error_image", path=entry["error_image"], caption=caption)
                   if entry["error_image"] else "",
-                  light_list=render(LIGHT_LIST_LINK, path=entry["lights"]) if entry.get("lights") else "")
+                  light_list=render("light_list_link", path=entry["lights"]) if entry.get("lights") else "")
 
 
 def results_table(entries):
@@ -212,10 +166,10 @@ def results_table(entries):
         values += [number(e.get("flip"), ".4f")] * flip
         values += [number(b, "+.2%") for b in e["mean_bias"] or [None] * 3]
         values += [number((e["irradiance_error"] or {}).get(name), ".2%") for name in ("rms", "max")]
-        rows.append(render(RESULTS_ROW, name=row_name(row_of(e)),
-                           cells=joined(render(DATA_CELL, content=value) for value in values),
-                           status=render(FAILED, text=e["error"]) if e["error"] else "ok"))
-    return render(RESULTS_TABLE, headers=joined(render(HEADER_CELL, text=h) for h in headers), rows=joined(rows, "\n"))
+        rows.append(render("results_row", name=row_name(row_of(e)),
+                           cells=joined(render("data_cell", content=value) for value in values),
+                           status=render("failed", text=e["error"]) if e["error"] else "ok"))
+    return render("results_table", headers=joined(render("header_cell", text=h) for h in headers), rows=joined(rows, "\n"))
 
 
 def number(value, spec):
@@ -283,7 +237,7 @@ def plot(series, x_label, y_label, title, x_ticks_at_data=False, size=(460, 300)
     ``x_ticks_at_data`` labels the x axis at the data's own values (N = 4, 16, 64, 256)."""
     points = [p for *_, pts in series for p in pts if p[0] > 0 and p[1] > 0]
     if not points:
-        return render(NOTE, text=f"No {y_label} to plot against {x_label} yet.")
+        return render("note", text=f"No {y_label} to plot against {x_label} yet.")
     width, height = size
     legend_rows = (len(series) + 1) // 2  # two entries a row, under the axis label
     left, right, top, bottom = 70, 20, 26, 45 + 16 * legend_rows
@@ -302,23 +256,23 @@ def plot(series, x_label, y_label, title, x_ticks_at_data=False, size=(460, 300)
         return height - bottom - scale(y, y_low, y_high, height - top - bottom)
 
     x_ticks = sorted(set(xs)) if x_ticks_at_data else log_ticks(x_low, x_high)
-    ticks = [render(X_TICK, x=f"{sx(x):.1f}", top=top, bottom=height - bottom, label_y=height - bottom + 14,
+    ticks = [render("x_tick", x=f"{sx(x):.1f}", top=top, bottom=height - bottom, label_y=height - bottom + 14,
                     label=f"{x:g}") for x in x_ticks]
-    ticks += [render(Y_TICK, left=left, right=width - right, y=f"{sy(y):.1f}", label_x=left - 4,
+    ticks += [render("y_tick", left=left, right=width - right, y=f"{sy(y):.1f}", label_x=left - 4,
                      label_y=f"{sy(y) + 4:.1f}", label=f"{y:g}") for y in log_ticks(y_low, y_high)]
     lines = []
     for index, (name, color, dashed, pts) in enumerate(series):
         pts = [p for p in pts if p[0] > 0 and p[1] > 0]
-        dash = render(DASHED) if dashed else ""
-        lines.append(render(SERIES_LINE, points=" ".join(f"{sx(x):.1f},{sy(y):.1f}" for x, y in pts), color=color,
+        dash = render("dashed") if dashed else ""
+        lines.append(render("series_line", points=" ".join(f"{sx(x):.1f},{sy(y):.1f}" for x, y in pts), color=color,
                             dash=dash))
-        lines += [render(MARKER, x=f"{sx(x):.1f}", y=f"{sy(y):.1f}", color=color, name=name, x_value=f"{x:g}",
+        lines += [render("marker", x=f"{sx(x):.1f}", y=f"{sy(y):.1f}", color=color, name=name, x_value=f"{x:g}",
                          y_value=f"{y:.4g}") for x, y in pts]
         legend_x = left + (index % 2) * (width - left - right) / 2
         legend_y = height - bottom + 52 + 16 * (index // 2)
-        lines.append(render(LEGEND_ENTRY, x=f"{legend_x:.0f}", line_end=f"{legend_x + 20:.0f}", line_y=legend_y - 4,
+        lines.append(render("legend_entry", x=f"{legend_x:.0f}", line_end=f"{legend_x + 20:.0f}", line_y=legend_y - 4,
                             color=color, dash=dash, text_x=f"{legend_x + 25:.0f}", y=legend_y, name=name))
-    return render(PLOT, width=width, height=height, x_label=x_label, y_label=y_label, left=left, top=top,
+    return render("plot", width=width, height=height, x_label=x_label, y_label=y_label, left=left, top=top,
                   frame_width=width - left - right, frame_height=height - top - bottom, title_y=top - 6, title=title,
                   ticks=joined(ticks), x_label_x=(left + width - right) / 2, x_label_y=height - bottom + 32,
                   y_label_y=(top + height - bottom) / 2, series=joined(lines))
@@ -335,8 +289,8 @@ def padded_range(low, high):
 def error_scale():
     """The gradient stops and percent labels of the error images' colour scale, as the page template names them."""
     low, high = ERROR_DECADES
-    stops = [render(SCALE_STOP, offset=f"{i / (len(VIRIDIS) - 1):.3f}", red=f"{r * 255:.0f}", green=f"{g * 255:.0f}",
+    stops = [render("scale_stop", offset=f"{i / (len(VIRIDIS) - 1):.3f}", red=f"{r * 255:.0f}", green=f"{g * 255:.0f}",
                     blue=f"{b * 255:.0f}") for i, (r, g, b) in enumerate(VIRIDIS)]
-    labels = [render(SCALE_LABEL, x=f"{20 + 360 * (d - low) / (high - low):.0f}", percent=f"{10.0 ** d * 100:g}")
+    labels = [render("scale_label", x=f"{20 + 360 * (d - low) / (high - low):.0f}", percent=f"{10.0 ** d * 100:g}")
               for d in range(int(low), int(high) + 1)]
     return {"error_scale_stops": joined(stops), "error_scale_labels": joined(labels)}
