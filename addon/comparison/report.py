@@ -139,7 +139,8 @@ def image_grid(entries):
                 "grid_samples", samples=samples, unit="spp" if engine == "CYCLES" else "samples")
             cells = joined(render("data_cell", content=cell(by_n[n]) if n in by_n else "") for n in columns)
             rows.append(render("grid_row", name=row_name(row), samples=shown_samples, cells=cells))
-    return render("grid", columns=joined(render("header_cell", text=f"N = {n}") for n in columns), rows=joined(rows, "\n"))
+    return render("grid", columns=joined(render("header_cell", text=f"N = {n}") for n in columns),
+                  rows=joined(rows, "\n"))
 
 
 def cell(entry):
@@ -169,7 +170,8 @@ def results_table(entries):
         rows.append(render("results_row", name=row_name(row_of(e)),
                            cells=joined(render("data_cell", content=value) for value in values),
                            status=render("failed", text=e["error"]) if e["error"] else "ok"))
-    return render("results_table", headers=joined(render("header_cell", text=h) for h in headers), rows=joined(rows, "\n"))
+    return render("results_table", headers=joined(render("header_cell", text=h) for h in headers),
+                  rows=joined(rows, "\n"))
 
 
 def number(value, spec):
