@@ -20,10 +20,11 @@ def build_parser():
         description="Median Cut Lights: turn a lat-long HDR light probe into directional (sun) lights.",
         epilog=f"commands:\n{listed}\n\n'{PROG} COMMAND --help' tells each command's options.")
     parser.add_argument("command", choices=COMMANDS, metavar="COMMAND", help=", ".join(COMMANDS))
-    parser.add_argument("arguments", nargs=argparse.REMAINDER, metavar="…", help="the command's own arguments")
     return parser
 
 
 def main(argv=None):
-    arguments = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
-    return COMMANDS[arguments.command].main(arguments.arguments, prog=f"{PROG} {arguments.command}")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv or argv[0] not in COMMANDS:
+        build_parser().parse_args(argv[:1])  # --help, or one line on what is missing or unknown
+    return COMMANDS[argv[0]].main(argv[1:], prog=f"{PROG} {argv[0]}")

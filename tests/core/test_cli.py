@@ -309,3 +309,18 @@ def test_running_out_of_memory_while_extracting_is_one_line(monkeypatch, tmp_pat
 def test_a_folder_as_probe_is_named_a_folder(tmp_path):
     result = run_cli("extract", tmp_path, "-n", 4, "-o", tmp_path / "lights.json")
     assert result.returncode == 1 and result.stderr == f"error: {tmp_path}: is a folder, not an image file\n"
+
+
+def test_the_front_door_lists_the_commands_and_refuses_an_unknown_one_in_one_line():
+    listed = run_cli("--help")
+    assert listed.returncode == 0
+    assert "extract       split a probe into N lights" in listed.stdout
+    assert "extract-many  a light list for every probe under a folder" in listed.stdout
+    unknown = run_cli("extrakt", "-n", 4)
+    assert unknown.returncode == 2 and unknown.stderr == (
+        "python -m addon: error: argument COMMAND: invalid choice: 'extrakt' (choose from 'extract', "
+        "'extract-many')\n")
+    nothing = run_cli()
+    assert nothing.returncode == 2 and nothing.stderr.endswith("error: the following arguments are required: COMMAND\n")
+    own_help = run_cli("extract-many", "--help")
+    assert own_help.returncode == 0 and own_help.stdout.startswith("usage: python -m addon extract-many ")
