@@ -10,10 +10,10 @@ the light-list document for exporting.
 import json
 
 import bpy
-from mathutils import Vector
 
 from ..core.light_list import light_list_document
 from ..core.lights import sun_angle, sun_strength
+from ..core.sphere import aim_quaternion
 
 COLLECTION_NAME = "Median Cut Lights"
 LAMP_NAME = "Median Cut Light"  # followed by the light's index
@@ -51,7 +51,7 @@ def create_constellation(scene, light_set, sun_angle_rule="hard", angle_scale=1.
         sun.color = light.color
         lamp = bpy.data.objects.new(name, sun)
         lamp.rotation_mode = "QUATERNION"
-        lamp.rotation_quaternion = Vector(light.direction).to_track_quat("Z", "Y")
+        lamp.rotation_quaternion = aim_quaternion(light.direction)
         lamp.visible_glossy = in_reflections
         lamp[LAMP_KEY] = index
         lamp[OWNER_KEY] = collection

@@ -24,13 +24,13 @@ from dataclasses import dataclass
 
 import bpy
 import numpy as np
-from mathutils import Matrix, Vector
+from mathutils import Matrix
 
 from ..core.color import luminance
 from ..core.mapping import (following_turn, rig_local_direction, rig_lookup_matrix, rotation_euler_degrees,
                             same_direction_map)
 from ..core.probe import ProbeError
-from ..core.sphere import cone_mean_cosine, euler_matrix
+from ..core.sphere import aim_quaternion, cone_mean_cosine, euler_matrix
 from .lamps import (LAMP_KEY, OWNER_KEY, constellation_document, constellation_lamps, constellation_objects,
                     constellation_world, find_constellation)
 from .world_probe import find_world_probe
@@ -105,8 +105,8 @@ def build_rig(scene, collection, world, hdri, light_set):
     strength = _target(hdri.strength_holder, world)
     for lamp, light in zip(constellation_lamps(collection), light_set.lights):
         lamp.parent = leaf
-        lamp.rotation_quaternion = Vector(rig_local_direction(light.direction, hdri.lookup_matrix,
-                                                              plan.fixed_matrix)).to_track_quat("Z", "Y")
+        lamp.rotation_quaternion = aim_quaternion(rig_local_direction(light.direction, hdri.lookup_matrix,
+                                                                      plan.fixed_matrix))
         energy = f"strength * {light.strength / bg_strength!r} * intensity"
         if lamp.data.angle > 0.0:
             angle = f"min({lamp.data.angle!r} * softness, {math.pi!r})"
@@ -175,7 +175,7 @@ def bake_rig(scene, depsgraph):
         lamp.parent = None
         lamp.matrix_parent_inverse = Matrix.Identity(4)
         lamp.location, lamp.scale = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
-        lamp.rotation_quaternion = direction.to_track_quat("Z", "Y")
+        lamp.rotation_quaternion = aim_quaternion(direction)
     world = constellation_world(scene)
     for tree in _world_trees(world):
         for node in tree.nodes:
@@ -236,7 +236,7 @@ def light_list_now(scene, depsgraph):
         if lamp is not None:
             color = [float(c) for c in lamp.data.color]
             strength = lamp.data.energy / float(cone_mean_cosine(lamp.data.angle))  # undoes core.lights.sun_strength
-            lights.append({**light, "direction": list(_world_direction(lamp)),
+            lights.append({**light, "direction": _world_direction(lamp).tolist(),
                            "rgb": [strength * c for c in color], "strength": strength, "color": color,
                            "sun_angle": lamp.data.angle, "sun_strength": lamp.data.energy})
     made_strength = sum(light["strength"] for light in document["lights"])
@@ -383,11 +383,20 @@ def _world_trees(world):
 
 def _drive(struct, prop, index, expression, variables):
     """A simple-expression driver on ``struct``'s ``prop`` (component ``index``) reading
-    ``variables``: name -> (id_type, ID, data path). It replaces any driver already there
-    (the offset node keeps its place across re-runs, its driver is made anew)."""
+    ``variables``: name -> (id_type, ID, data path), whose value is the property's at any size.
+    It replaces any driver already there (the offset node keeps its place across re-runs, its
+    driver is made anew).
+
+    Blender 5 gives a new driver's F-Curve two keys, (0, 0) and (1, 1), and maps the driver's value
+    through them: a value within 1e-4 of a key's 0 or 1 becomes that key's value (a dim lamp's energy
+    0), and one between them comes out of a Bezier segment. Blender 4.2 adds an identity Generator
+    instead. Without keys and modifiers the driver's value is the property's value."""
     where = (prop,) if index is None else (prop, index)
     struct.driver_remove(*where)
     fcurve = struct.driver_add(*where)
+    fcurve.keyframe_points.clear()
+    for modifier in list(fcurve.modifiers):
+        fcurve.modifiers.remove(modifier)
     driver = fcurve.driver
     driver.type = "SCRIPTED"
     for name, (id_type, owner, path) in variables.items():
@@ -451,5 +460,6 @@ def _image_signature(image):
 
 
 def _world_direction(lamp):
-    """Where a sun lamp's light comes from: its +Z axis in world space."""
-    return (lamp.matrix_world.to_3x3() @ Vector((0.0, 0.0, 1.0))).normalized()
+    """Where a sun lamp's light comes from: its +Z axis in world space, normalised in double precision."""
+    axis = np.array(lamp.matrix_world.to_3x3(), np.float64)[:, 2]
+    return axis / np.linalg.norm(axis)

@@ -71,6 +71,17 @@ def _axis_rotation(axis, angle):
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def aim_quaternion(direction):
+    """(w, x, y, z) of the shortest turn taking +Z to ``direction``, (1 + z, Z x d) normalised, in
+    double precision: a lamp aimed with it points along ``direction`` to about 1e-7, where Blender's
+    single-precision to_track_quat is off by up to 2.5e-6. Near -Z, 1 + z is taken as
+    (x^2 + y^2) / (1 - z), which keeps its digits; a half turn about X takes +Z to -Z itself."""
+    x, y, z = np.asarray(direction, np.float64) / np.linalg.norm(direction)
+    quaternion = np.array([1.0 + z if z >= 0.0 else (x * x + y * y) / (1.0 - z), -y, x, 0.0])
+    norm = np.linalg.norm(quaternion)
+    return (0.0, 1.0, 0.0, 0.0) if norm == 0.0 else tuple(float(c) for c in quaternion / norm)
+
+
 def cone_angle(solid_angle):
     """Full apex angle (angular diameter) of a cone subtending ``solid_angle``: 2*acos(1 - omega/2pi)."""
     return 2.0 * np.arccos(np.clip(1.0 - np.asarray(solid_angle, np.float64) / (2.0 * np.pi), -1.0, 1.0))

@@ -2,8 +2,8 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from addon.core.sphere import (cone_angle, direction_to_pixel, euler_matrix, euler_xyz_matrix, mean_cosine_cone_angle,
-                               pixel_direction, row_solid_angles)
+from addon.core.sphere import (aim_quaternion, cone_angle, direction_to_pixel, euler_matrix, euler_xyz_matrix,
+                               mean_cosine_cone_angle, pixel_direction, row_solid_angles)
 from tests.core import oracles
 
 angles = st.floats(-360, 360, allow_nan=False)
@@ -96,3 +96,29 @@ def test_float32_angles_and_mean_cosines_are_computed_in_double_precision():
     np.testing.assert_allclose(euler_matrix(radians), expected, rtol=0, atol=1e-14)
     mean_cosine = np.float32(0.9)
     assert mean_cosine_cone_angle(mean_cosine) == 2.0 * np.arccos(2.0 * float(mean_cosine) - 1.0)
+
+
+def _rotate(quaternion, vector):
+    """v' = q v q* written out for a unit quaternion (w, x, y, z): v + 2 w (u x v) + 2 u x (u x v)."""
+    w, u = quaternion[0], np.asarray(quaternion[1:])
+    return vector + 2.0 * w * np.cross(u, vector) + 2.0 * np.cross(u, np.cross(u, vector))
+
+
+@given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0))
+def test_aim_quaternion_turns_plus_z_onto_the_direction(x, y, z):
+    direction = np.array([x, y, z])
+    if np.linalg.norm(direction) < 1e-6:
+        return
+    quaternion = np.array(aim_quaternion(direction))
+    assert np.isclose(np.linalg.norm(quaternion), 1.0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(_rotate(quaternion, np.array([0.0, 0.0, 1.0])), direction / np.linalg.norm(direction),
+                               rtol=0, atol=1e-14)
+
+
+def test_aim_quaternion_at_the_poles():
+    assert aim_quaternion((0.0, 0.0, 2.0)) == (1.0, 0.0, 0.0, 0.0)
+    np.testing.assert_allclose(_rotate(np.array(aim_quaternion((0.0, 0.0, -1.0))), np.array([0.0, 0.0, 1.0])),
+                               [0.0, 0.0, -1.0], atol=1e-15)
+    near = np.array([1e-9, -2e-9, -1.0])
+    np.testing.assert_allclose(_rotate(np.array(aim_quaternion(near)), np.array([0.0, 0.0, 1.0])),
+                               near / np.linalg.norm(near), rtol=0, atol=1e-14)
