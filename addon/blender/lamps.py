@@ -96,6 +96,13 @@ def constellation_world(scene):
     return None if collection is None else collection.get(WORLD_KEY)
 
 
+def world_constellations(world):
+    """(scene, constellation collection) of every scene whose constellation was made from ``world``."""
+    found = [(scene, find_constellation(scene)) for scene in bpy.data.scenes] if world is not None else []
+    return [(scene, collection) for scene, collection in found
+            if collection is not None and collection.get(WORLD_KEY) == world]
+
+
 def constellation_lamps(collection):
     """The lamps of a constellation in light order, wherever they are linked."""
     return sorted(constellation_objects(collection, LAMP_KEY), key=lambda lamp: lamp[LAMP_KEY])

@@ -5,9 +5,9 @@ import textwrap
 import bpy
 
 from ..core.color import luminance
-from .lamps import constellation_document
+from .lamps import constellation_document, constellation_lamps, find_constellation
 from .properties import pass_settings
-from .rig import INTENSITY, ROTATION_OFFSET, SOFTNESS, rig_status
+from .rig import INTENSITY, LAMPS_GONE, ROTATION_OFFSET, SOFTNESS, rig_status
 
 
 def draw_panel(layout, context):
@@ -48,24 +48,34 @@ def draw_rig(layout, scene):
     status = rig_status(scene)
     box = layout.box()
     if status is None:
-        box.label(text="Plain lamps: they do not follow the world", icon="UNLINKED")
+        if constellation_lamps(find_constellation(scene)):
+            box.label(text="Plain lamps: they do not follow the world", icon="UNLINKED")
+        else:
+            _draw_problem(box, LAMPS_GONE)
         return
     if status.problem:
-        column = box.column(align=True)
-        column.alert = True
-        _wrapped_label(column, status.problem, "ERROR")
-        box.operator("world.median_cut_lights_update", icon="FILE_REFRESH")
+        _draw_problem(box, status.problem)
     else:
         box.label(text="Following the world's rotation and strength", icon="LINKED")
-    if status.note:
-        _wrapped_label(box.column(align=True), status.note, "INFO")
+    for note in (status.note, status.sharing):
+        if note:
+            _wrapped_label(box.column(align=True), note, "INFO")
     column = box.column()
     column.prop(status.rig, f'["{INTENSITY}"]', text=INTENSITY)
     row = column.row()
     row.active = status.soft
     row.prop(status.rig, f'["{SOFTNESS}"]', text=SOFTNESS)
-    column.prop(status.rig, f'["{ROTATION_OFFSET}"]', text=ROTATION_OFFSET)
+    if status.offset_rig is not None:  # another scene's rig holds it where the world is shared
+        column.prop(status.offset_rig, f'["{ROTATION_OFFSET}"]', text=ROTATION_OFFSET)
     box.operator("world.median_cut_lights_bake", icon="OUTLINER_OB_LIGHT")
+
+
+def _draw_problem(box, problem):
+    """The problem in red, and the Update button that fixes it."""
+    column = box.column(align=True)
+    column.alert = True
+    _wrapped_label(column, problem, "ERROR")
+    box.operator("world.median_cut_lights_update", icon="FILE_REFRESH")
 
 
 def _wrapped_label(layout, text, icon):

@@ -11,6 +11,11 @@ adds at the world side of the chain, so the background and the lights cannot dri
 Every sun's energy is driven by the Background strength (times the constant Mix weights) and
 the rig's Intensity, every soft sun's angle by its Softness.
 
+A world has one offset node, however many scenes it lights: the first rig made on it turns it
+by its Rotation Offset, and the rigs of other scenes' constellations made from the same world
+follow the node instead, so one Rotation Offset turns the background and every scene's lamps.
+When the rig that turns it goes (Clear, Bake), one that follows takes over its control.
+
 All drivers are simple expressions, which Blender evaluates without Python: they work in a
 file opened without "Auto Run Python Scripts" and without the add-on. A stage with a
 non-uniform scale changes solid angles, so no turn can follow it: it and everything inside it
@@ -32,8 +37,8 @@ from ..core.mapping import (following_turn, rig_local_direction, rig_lookup_matr
 from ..core.probe import ProbeError
 from ..core.sphere import aim_quaternion, cone_mean_cosine, euler_matrix
 from .lamps import (LAMP_KEY, OWNER_KEY, constellation_document, constellation_lamps, constellation_objects,
-                    constellation_world, find_constellation)
-from .world_probe import find_world_probe
+                    constellation_world, find_constellation, world_constellations)
+from .world_probe import ValueHolder, find_world_probe
 
 RIG_NAME = "Median Cut Lights Rig"
 RIG_KEY = "median_cut_lights_rig"  # on the top Empty: JSON of what the rig was made to follow
@@ -42,6 +47,8 @@ STAGE_KEY = "median_cut_lights_stage"  # on the Empties under it: their place in
 OWNED_NODE_KEY = "median_cut_lights_node"  # on world nodes the rig added: "offset" or "coordinates"
 MADE_ANIMATION_KEY = "median_cut_lights_made_animation_data"  # on the offset node: it gave its tree AnimData
 OFFSET_NODE = "Median Cut Lights Rotation Offset"
+LAMPS_GONE = ("Every lamp of these Median Cut Lights has been deleted: click Update Lights to make them again, "
+              "or Clear Lights to remove the rest")
 INTENSITY, SOFTNESS, ROTATION_OFFSET = "Intensity", "Softness", "Rotation Offset"
 CONTROLS = {  # the artist's controls on the rig: custom properties (name -> their UI data)
     INTENSITY: {"default": 1.0, "min": 0.0, "soft_max": 4.0,
@@ -58,12 +65,16 @@ CONTROLS = {  # the artist's controls on the rig: custom properties (name -> the
 @dataclass(frozen=True)
 class RigStatus:
     """What a rig follows now: ``problem`` says why it does not ("" when it does), ``note``
-    what it cannot follow even then ("" when nothing); ``soft`` whether Softness has suns to soften."""
+    what it cannot follow even then ("" when nothing); ``soft`` whether Softness has suns to soften;
+    ``offset_rig`` the rig holding the Rotation Offset that turns it (another scene's where the world
+    is shared; None where none does), ``sharing`` which other scenes that turns too ("" when none)."""
 
     rig: object
     problem: str
     note: str
     soft: bool
+    offset_rig: object = None
+    sharing: str = ""
 
 
 @dataclass(frozen=True)
@@ -82,22 +93,23 @@ def build_rig(scene, collection, world, hdri, light_set):
     controls are kept."""
     previous = find_rig(collection)
     controls = {name: float(previous[name]) if previous is not None and name in previous else spec["default"]
-                for name, spec in CONTROLS.items()}
-    remove_rig(collection)
+                for name, spec in CONTROLS.items() if name != ROTATION_OFFSET}
     plan = _plan(hdri)
     offset_node = plan.offset_node
+    turning = _offset_rig(offset_node, _other_rigs(world, scene)) if offset_node is not None else None
+    offset = _current_offset(offset_node) if offset_node is not None else 0.0
+    remove_rig(collection)
     if offset_node is None:
         offset_node = _insert_offset_node(hdri.direction_input)
-        controls[ROTATION_OFFSET] = 0.0
-    else:
-        controls[ROTATION_OFFSET] = -offset_node.inputs["Rotation"].default_value[2]
     rig = _new_empty(RIG_NAME, collection, "PLAIN_AXES", 1.0)
     for name, value in controls.items():
-        rig[name] = value
-        rig.id_properties_ui(name).update(**CONTROLS[name])
-    rig.rotation_euler = (0.0, 0.0, controls[ROTATION_OFFSET])
-    _drive(rig, "rotation_euler", 2, "offset", {"offset": _own(rig, ROTATION_OFFSET)})
-    _drive(offset_node.inputs["Rotation"], "default_value", 2, "-offset", {"offset": _own(rig, ROTATION_OFFSET)})
+        _set_control(rig, name, value)
+    if turning is None:
+        _set_control(rig, ROTATION_OFFSET, offset)
+        _turn_offset_node(rig, offset_node)
+    else:  # another scene's rig turns this world's offset: follow the node
+        rig.rotation_euler = (0.0, 0.0, offset)
+        _drive(rig, "rotation_euler", 2, "-rotation", {"rotation": _offset_target(offset_node, world)})
     leaf = rig
     for place, (stage, turn) in enumerate(plan.followed):
         leaf = _stage_empty(stage, turn, place, leaf, collection, world)
@@ -120,6 +132,8 @@ def build_rig(scene, collection, world, hdri, light_set):
                                "turns": [_turn_record(turn) for _, turn in plan.followed],
                                "fixed_matrix": plan.fixed_matrix.tolist(),
                                "fixed_stages": [stage.node.name for stage in plan.fixed],
+                               "followed_nodes": [_node_record(stage.node) for stage, _ in plan.followed],
+                               "offset_node": _node_record(offset_node),
                                "soft": any(lamp.data.angle > 0.0 for lamp in constellation_lamps(collection))})
     return rig
 
@@ -141,25 +155,50 @@ def remove_rig(collection):
     return bool(empties)
 
 
-def remove_rotation_offset(world):
-    """Take the rig's nodes out of ``world``'s node trees, relinking what they were inserted
-    between; returns whether there were any."""
+def release_rotation_offset(world, scene, keep_nodes=False):
+    """Let go of the rig nodes in ``world``'s node trees that only ``scene``'s constellation needs
+    (call it while ``scene``'s rig is still there, so that its Rotation Offset can be handed on):
+    an offset node that another scene's rig turns stays; one that another scene's rig follows
+    stays and passes to that rig's control; the rest are taken out, relinking what they were
+    inserted between, or with ``keep_nodes`` stay at their current turn without a driver.
+    Returns whether any node was taken out."""
+    others = _other_rigs(world, scene)
     removed = False
     for tree in _world_trees(world):
-        for node in [node for node in tree.nodes if OWNED_NODE_KEY in node]:
-            if node[OWNED_NODE_KEY] == "offset":
-                _drop_offset_driver(node)
-                feeding = [link.from_socket for link in node.inputs["Vector"].links
-                           if OWNED_NODE_KEY not in link.from_node]
-                targets = [link.to_socket for link in node.outputs["Vector"].links]
+        kept = []
+        for node in [node for node in tree.nodes if _is_offset_node(node)]:
+            if _offset_rig(node, others) is None:
+                offset = _current_offset(node)
+                heir = next((rig for rig in others if _follows(rig, node, world)), None)
+                if heir is not None:
+                    _set_control(heir, ROTATION_OFFSET, offset)
+                    _turn_offset_node(heir, node)
+                elif keep_nodes:
+                    _drop_offset_driver(node)
+                    node.inputs["Rotation"].default_value[2] = -offset
+                else:
+                    _remove_offset_node(node)
+                    removed = True
+                    continue
+            kept.append(node)
+        feeding_kept = {link.from_node.name for node in kept for link in node.inputs["Vector"].links}
+        for node in [node for node in tree.nodes if node.get(OWNED_NODE_KEY) == "coordinates"]:
+            if node.name not in feeding_kept:
                 tree.nodes.remove(node)
-                for source in feeding:
-                    for target in targets:
-                        tree.links.new(source, target)
-            else:
-                tree.nodes.remove(node)
-            removed = True
+                removed = True
     return removed
+
+
+def _remove_offset_node(node):
+    """Take an offset node out of its tree, relinking what it was inserted between."""
+    tree = node.id_data
+    _drop_offset_driver(node)
+    feeding = [link.from_socket for link in node.inputs["Vector"].links if OWNED_NODE_KEY not in link.from_node]
+    targets = [link.to_socket for link in node.outputs["Vector"].links]
+    tree.nodes.remove(node)
+    for source in feeding:
+        for target in targets:
+            tree.links.new(source, target)
 
 
 def bake_rig(scene, depsgraph):
@@ -169,6 +208,7 @@ def bake_rig(scene, depsgraph):
     lamps = constellation_lamps(collection) if collection is not None else []
     now = [(lamp, lamp.evaluated_get(depsgraph)) for lamp in lamps]
     now = [(lamp, _world_direction(evaluated), evaluated.data.energy, evaluated.data.angle) for lamp, evaluated in now]
+    release_rotation_offset(constellation_world(scene), scene, keep_nodes=True)
     remove_rig(collection)
     for lamp, direction, energy, angle in now:
         lamp.data.energy, lamp.data.angle = energy, angle
@@ -176,11 +216,6 @@ def bake_rig(scene, depsgraph):
         lamp.matrix_parent_inverse = Matrix.Identity(4)
         lamp.location, lamp.scale = (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)
         lamp.rotation_quaternion = aim_quaternion(direction)
-    world = constellation_world(scene)
-    for tree in _world_trees(world):
-        for node in tree.nodes:
-            if node.get(OWNED_NODE_KEY) == "offset":
-                _drop_offset_driver(node)
     return len(now)
 
 
@@ -193,21 +228,32 @@ def rig_status(scene):
     record = json.loads(rig[RIG_KEY])
     note = (f"'{record['fixed_stages'][-1]}' has a non-uniform Scale: the lights follow only the turns outside it"
             if record["fixed_stages"] else "")
-    return RigStatus(rig, _world_problem(scene, rig, record), note, record["soft"])
+    world = constellation_world(scene)
+    offset_rig = _offset_control(scene, rig, world)
+    others = [other.name for other, _ in world_constellations(world) if other != scene]
+    sharing = (f"World '{world.name}' also lights {scenes_named(others)}: the Rotation Offset turns "
+               f"{'their' if len(others) > 1 else 'its'} lights too" if others and offset_rig is not None else "")
+    problem = _world_problem(scene, rig, record) or _offset_problem(rig, offset_rig, world)
+    return RigStatus(rig, problem, note, record["soft"], offset_rig, sharing)
 
 
 def _world_problem(scene, rig, record):
     """Why the rig no longer follows its world ("" when it does)."""
+    if not constellation_lamps(rig[OWNER_KEY]):
+        return LAMPS_GONE
     world = constellation_world(scene)
     if world is None:
         return "The world these lights were made from is gone"
     if scene.world != world:
         now = f"'{scene.world.name}'" if scene.world is not None else "none"
         return f"The scene's world is now {now}; these lights follow '{world.name}'"
+    gone = _gone_node_problem(world, record)
     try:
         probe = find_world_probe(world)
     except ProbeError as error:
-        return str(error)
+        return f"{gone}; {error}" if gone else str(error)
+    if gone:
+        return gone
     hdri = followable_hdri(probe)
     if hdri is None:
         return f"World '{world.name}' now mixes several HDRIs or colours; a rig follows one HDRI"
@@ -218,6 +264,11 @@ def followable_hdri(probe):
     """The one HDRI a rig can follow in a world_probe.WorldProbe, or None where several HDRIs or a
     uniform colour light the world (their rotations and strengths cannot all move one rig)."""
     return probe.hdris[0] if len(probe.hdris) == 1 and not any(probe.constant_rgb) else None
+
+
+def scenes_named(names):
+    """"scene 'B'" or "scenes 'B', 'C'"."""
+    return f"scene{'s' if len(names) > 1 else ''} {', '.join(repr(name) for name in names)}"
 
 
 def light_list_now(scene, depsgraph):
@@ -289,6 +340,9 @@ def _stage_problem(rig, record, world, hdri, plan, lamps):
                          rel_tol=1e-6)
             or (lamps and _driver_targets(lamps[0].data, "energy")[:1] != [strength])):  # all made alike
         return "The Background strength or the Mix factors on the way to it have changed"
+    if lamps and _keyed_driver(lamps[0].data, "energy"):
+        return ("These lights were made by an earlier Median Cut Lights, whose drivers switch dim lamps off: "
+                "click Update Lights")
     leaf = _innermost(rig)
     stray = next((lamp for lamp in lamps if lamp.parent != leaf), None)
     if stray is not None:
@@ -297,6 +351,107 @@ def _stage_problem(rig, record, world, hdri, plan, lamps):
                               np.linalg.inv(hdri.lookup_matrix) @ np.asarray(record["fixed_matrix"])):
         return "The lamps no longer match the world's rotation"
     return ""
+
+
+def _gone_node_problem(world, record):
+    """Which node the rig was made to follow is no longer in ``world``'s trees ("" when none is gone)."""
+    missing = next((name for tree, name in record.get("followed_nodes", []) if _find_node(world, tree, name) is None),
+                   None)
+    if missing is not None:
+        return (f"The world's Mapping nodes have changed since these lights were made: node '{missing}' is no "
+                "longer there (deleted or renamed)")
+    offset = record.get("offset_node")
+    if offset is not None and _find_node(world, *offset) is None:
+        return f"The Mapping node '{OFFSET_NODE}' (the Rotation Offset) has been deleted"
+    return ""
+
+
+def _offset_problem(rig, offset_rig, world):
+    """Why the rig no longer turns with the world's Rotation Offset ("" when it does)."""
+    if offset_rig is not None or world is None:
+        return ""
+    if ROTATION_OFFSET in rig:
+        return (f"The Mapping node '{OFFSET_NODE}' is no longer turned by this rig's Rotation Offset: "
+                "click Update Lights")
+    return "The Rotation Offset belonged to another scene's Median Cut Lights, which are gone: click Update Lights"
+
+
+def _offset_control(scene, rig, world):
+    """The rig whose Rotation Offset turns ``rig`` and the world's offset node together: ``rig``
+    itself, another scene's rig that ``rig`` follows through the node, or None (neither holds)."""
+    for tree in _world_trees(world):
+        for node in (node for node in tree.nodes if _is_offset_node(node)):
+            if _driver_targets(rig, "rotation_euler") == [_own(rig, ROTATION_OFFSET)]:
+                if _offset_rig(node, [rig]) is not None:
+                    return rig
+            elif _follows(rig, node, world):
+                return _offset_rig(node, _other_rigs(world, scene))
+    return None
+
+
+def _other_rigs(world, scene):
+    """The rigs of the other scenes' constellations made from ``world``."""
+    rigs = (find_rig(collection) for other, collection in world_constellations(world) if other != scene)
+    return [rig for rig in rigs if rig is not None]
+
+
+def _offset_rig(node, rigs):
+    """The one of ``rigs`` whose Rotation Offset drives the offset ``node``, or None."""
+    return next((rig for rig in rigs if _offset_drivers(node) == [rig]), None)
+
+
+def _offset_drivers(node):
+    """The IDs the offset ``node``'s Rotation drivers read (a rig, or None where it was deleted)."""
+    return [target[1] for target in _driver_targets(node.inputs["Rotation"], "default_value")]
+
+
+def _follows(rig, node, world):
+    """Whether ``rig`` turns with the offset ``node`` (rather than by its own Rotation Offset)."""
+    return _driver_targets(rig, "rotation_euler") == [_offset_target(node, world)]
+
+
+def _current_offset(node):
+    """The Rotation Offset that turns ``node`` now: its driving rig's control (the node's own value
+    is brought up to date only by the depsgraph of the window's scene), or the node's turn."""
+    driving = _offset_drivers(node)
+    if driving and driving[0] is not None and ROTATION_OFFSET in driving[0]:
+        return float(driving[0][ROTATION_OFFSET])
+    return -node.inputs["Rotation"].default_value[2]
+
+
+def _offset_target(node, world):
+    return _target(ValueHolder(node.inputs["Rotation"], "default_value", 2), world)
+
+
+def _set_control(rig, name, value):
+    rig[name] = value
+    rig.id_properties_ui(name).update(**CONTROLS[name])
+
+
+def _turn_offset_node(rig, node):
+    """Make ``rig``'s Rotation Offset turn it and the offset ``node`` together."""
+    rig.rotation_euler = (0.0, 0.0, rig[ROTATION_OFFSET])
+    _drive(rig, "rotation_euler", 2, "offset", {"offset": _own(rig, ROTATION_OFFSET)})
+    _drive(node.inputs["Rotation"], "default_value", 2, "-offset", {"offset": _own(rig, ROTATION_OFFSET)})
+
+
+def _node_record(node):
+    """(the node group's name, or "" for the world's own tree; the node's name), for _find_node."""
+    tree = node.id_data
+    return ["" if tree.is_embedded_data else tree.name, node.name]
+
+
+def _find_node(world, tree_name, node_name):
+    tree = world.node_tree if tree_name == "" else bpy.data.node_groups.get(tree_name)
+    return tree.nodes.get(node_name) if tree is not None else None
+
+
+def _keyed_driver(struct, prop):
+    """Whether the driver on ``struct``'s ``prop`` maps its value through keys (as Blender 5's default does)."""
+    animation = struct.id_data.animation_data
+    path = struct.path_from_id(prop)
+    return animation is not None and any(fcurve.data_path == path and len(fcurve.keyframe_points)
+                                         for fcurve in animation.drivers)
 
 
 def _stage_empties(rig):

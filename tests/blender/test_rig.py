@@ -28,7 +28,8 @@ from addon.core.probe import prepare_radiance
 from tests.exr_files import write_exr
 
 from .render_scene import build_diffuse_scene, configure_cycles, ground_pixel, render_animation_pixels
-from .worlds import add_mapping, environment_world, generated_image, world_tree_snapshot
+from .worlds import (add_environment_background, add_mapping, environment_world, generated_image, join_shaders,
+                     world_tree_snapshot)
 
 COUNT = 8
 FRAMES = (1, 25, 50)
@@ -511,6 +512,32 @@ def _non_uniform_scale(scene, world, texture):
     world.node_tree.nodes["Mapping"].inputs["Scale"].default_value = (1.0, 1.0, 2.0)
 
 
+def _deleted_mapping(scene, world, texture):
+    world.node_tree.nodes.remove(world.node_tree.nodes["Mapping"])  # its links go with it
+
+
+def _dissolved_mapping(scene, world, texture):
+    """Deleted with its links reconnected (Ctrl X): the offset node feeds the texture directly."""
+    tree = world.node_tree
+    tree.links.new(tree.nodes[OFFSET_NODE].outputs["Vector"], texture.inputs["Vector"])
+    tree.nodes.remove(tree.nodes["Mapping"])
+
+
+def _deleted_offset_node(scene, world, texture):
+    world.node_tree.nodes.remove(world.node_tree.nodes[OFFSET_NODE])
+
+
+def _deleted_lamps(scene, world, texture):
+    bpy.data.batch_remove(lamps(scene))
+
+
+def _keyed_energy_driver(scene, world, texture):
+    """A lamp as an earlier version made it: its energy driver maps its value through keys (0, 0) and (1, 1)."""
+    fcurve = lamps(scene)[0].data.animation_data.drivers.find("energy")
+    for point in ((0.0, 0.0), (1.0, 1.0)):
+        fcurve.keyframe_points.insert(*point)
+
+
 def _strength_from_a_value_node(scene, world, texture):
     tree = world.node_tree
     value = tree.nodes.new("ShaderNodeValue")
@@ -526,6 +553,11 @@ def _strength_from_a_value_node(scene, world, texture):
     (_unparented_lamp, "'Median Cut Light 3' no longer hangs from the rig"),
     (_non_uniform_scale, "Mapping nodes have changed"),
     (_strength_from_a_value_node, "Background strength"),
+    (_deleted_mapping, "Mapping nodes have changed since these lights were made: node 'Mapping' is no longer there"),
+    (_dissolved_mapping, "Mapping nodes have changed since these lights were made: node 'Mapping' is no longer there"),
+    (_deleted_offset_node, f"The Mapping node '{OFFSET_NODE}' (the Rotation Offset) has been deleted"),
+    (_deleted_lamps, "Every lamp of these Median Cut Lights has been deleted: click Update Lights"),
+    (_keyed_energy_driver, "made by an earlier Median Cut Lights, whose drivers switch dim lamps off"),
 ])
 def test_the_panel_says_when_the_rig_cannot_follow_and_update_fixes_it(empty_file, change, message):
     world, texture, _ = environment_world(empty_file, generated_image("probe", probe_rgb()))
@@ -539,8 +571,11 @@ def test_the_panel_says_when_the_rig_cannot_follow_and_update_fixes_it(empty_fil
     draw_rig(layout, empty_file)
     assert layout.operators == ["world.median_cut_lights_update", "world.median_cut_lights_bake"]
     assert message.split("'")[0] in " ".join(layout.labels)
-    if change is _vector_rotate:  # the world cannot become lights any more: Update says so, as Create Lights does
-        with pytest.raises(RuntimeError, match="its vector comes from 'Vector Rotate'"):
+    unreadable = {_vector_rotate: "its vector comes from 'Vector Rotate'",
+                  _deleted_offset_node: "Mapping 'Mapping' has nothing connected to its Vector input"}
+    if change in unreadable:  # the world cannot become lights any more: Update says so, as Create Lights does
+        assert unreadable[change] in status.problem
+        with pytest.raises(RuntimeError, match=unreadable[change]):
             bpy.ops.world.median_cut_lights_update()
         return
     assert bpy.ops.world.median_cut_lights_update() == {"FINISHED"}
@@ -569,6 +604,22 @@ class FakeLayout:
         return FakeLayout(self.root)
 
     column = row = lambda self, **options: FakeLayout(self.root)
+
+
+def test_the_panel_says_when_every_plain_lamp_is_gone(empty_file):
+    environment_world(empty_file, generated_image("probe", probe_rgb()))
+    bpy.ops.world.median_cut_lights(count=COUNT)
+    bpy.ops.world.median_cut_lights_bake()
+    layout = FakeLayout()
+    draw_rig(layout, empty_file)
+    assert layout.labels == ["Plain lamps: they do not follow the world"]
+    bpy.data.batch_remove(lamps(empty_file))
+    layout = FakeLayout()
+    draw_rig(layout, empty_file)
+    assert " ".join(layout.labels) == ("Every lamp of these Median Cut Lights has been deleted: click Update Lights to "
+                                       "make them again, or Clear Lights to remove the rest")
+    assert layout.operators == ["world.median_cut_lights_update"]
+    assert bpy.ops.world.median_cut_lights_update() == {"FINISHED"} and len(lamps(empty_file)) == COUNT
 
 
 def test_the_panel_shows_the_controls_of_a_following_rig(empty_file):
@@ -637,3 +688,23 @@ def test_renamed_world_is_found_by_pointer(empty_file):
     bpy.ops.world.median_cut_lights_clear()
     assert world_tree_snapshot(world) == before
     assert empty_file.world == other and not other.keys()
+
+
+def test_rerun_on_a_world_no_rig_can_follow_leaves_plain_lamps(empty_file):
+    world, texture, _ = environment_world(empty_file, generated_image("probe", probe_rgb()))
+    add_mapping(world, texture, rotation=(0.1, 0.2, 0.3))
+    before = world_tree_snapshot(world)
+    bpy.ops.world.median_cut_lights(count=COUNT)
+    _, second = add_environment_background(world, generated_image("other", probe_rgb(seed=9)))
+    join_shaders(world, world.node_tree.nodes["Background"], second, "ShaderNodeAddShader")
+    assert bpy.ops.world.median_cut_lights(count=COUNT) == {"FINISHED"}
+    assert not any(obj.name.startswith(RIG_NAME) for obj in bpy.data.objects) and rig_status(empty_file) is None
+    assert all(lamp.parent is None and lamp.data.animation_data is None for lamp in lamps(empty_file))
+    assert OFFSET_NODE not in world.node_tree.nodes
+    bpy.ops.world.median_cut_lights_clear()
+    world.node_tree.nodes.remove(world.node_tree.nodes[second.name])
+    world.node_tree.nodes.remove(world.node_tree.nodes["Add Shader"])
+    world.node_tree.nodes.remove(world.node_tree.nodes["Environment Texture.001"])
+    world.node_tree.links.new(world.node_tree.nodes["Background"].outputs[0],
+                              world.node_tree.nodes["World Output"].inputs["Surface"])
+    assert world_tree_snapshot(world) == before

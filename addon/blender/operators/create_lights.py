@@ -13,7 +13,8 @@ from ..lamps import constellation_lamps, constellation_world, create_constellati
 from ..preview import show_region_preview
 from ..properties import LIGHT_OPTION_NAMES, light_options
 from ..render_settings import set_constellation_render_settings, uses_light_tree
-from ..rig import build_rig, followable_hdri, remove_rotation_offset
+from ..rig import build_rig, followable_hdri, release_rotation_offset, remove_rig
+from ..shared_world import check_world_edits, release_world
 from ..world_probe import branches_note, find_world_probe, read_world_image
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
@@ -68,6 +69,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         progress = _Progress(context)
         try:
             probe = find_world_probe(context.scene.world)
+            check_world_edits(context.scene, probe, self.hide_world_lighting, self.keep_glossy, followable_hdri(probe))
             progress.update(0.05)
             pixels = {hdri.image: None for hdri in probe.hdris}  # each image read once, however often it is used
             for image in pixels:
@@ -86,8 +88,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         visibility; the HDRI the rig follows (None where no rig can follow this world) and EEVEE's shadow budget."""
         previous_world = constellation_world(scene)
         if previous_world is not None and previous_world != probe.world:
-            restore_world_lighting(previous_world)  # the scene's world was swapped since the last run
-            remove_rotation_offset(previous_world)
+            release_world(previous_world, scene)  # the scene's world was swapped since the last run
         world_in_reflections = self.hide_world_lighting and self.keep_glossy
         collection = create_constellation(scene, made.light_set, self.shadow_softness, self.angle_scale, document,
                                           in_reflections=not world_in_reflections, world=probe.world)
@@ -100,7 +101,8 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         if followed is not None:
             build_rig(scene, collection, probe.world, followed, made.light_set)
         else:
-            remove_rotation_offset(probe.world)
+            release_rotation_offset(probe.world, scene)
+            remove_rig(collection)
         if self.hide_world_lighting:
             hide_world_lighting(probe.world, keep_glossy=self.keep_glossy)
         else:
