@@ -10,10 +10,10 @@ the light-list document for exporting.
 import json
 
 import bpy
-from mathutils import Vector
 
 from ..core.light_list import light_list_document
 from ..core.lights import sun_angle, sun_strength
+from ..core.sphere import aim_quaternion
 
 COLLECTION_NAME = "Median Cut Lights"
 LAMP_NAME = "Median Cut Light"  # followed by the light's index
@@ -51,7 +51,7 @@ def create_constellation(scene, light_set, sun_angle_rule="hard", angle_scale=1.
         sun.color = light.color
         lamp = bpy.data.objects.new(name, sun)
         lamp.rotation_mode = "QUATERNION"
-        lamp.rotation_quaternion = Vector(light.direction).to_track_quat("Z", "Y")
+        lamp.rotation_quaternion = aim_quaternion(light.direction)
         lamp.visible_glossy = in_reflections
         lamp[LAMP_KEY] = index
         lamp[OWNER_KEY] = collection
@@ -94,6 +94,13 @@ def constellation_world(scene):
     """The world the scene's constellation was made from (its lighting may be hidden), or None."""
     collection = find_constellation(scene)
     return None if collection is None else collection.get(WORLD_KEY)
+
+
+def world_constellations(world):
+    """(scene, constellation collection) of every scene whose constellation was made from ``world``."""
+    found = [(scene, find_constellation(scene)) for scene in bpy.data.scenes] if world is not None else []
+    return [(scene, collection) for scene, collection in found
+            if collection is not None and collection.get(WORLD_KEY) == world]
 
 
 def constellation_lamps(collection):
