@@ -66,8 +66,11 @@ class CoarseCells:
     any thread.
 
     Pixel directions separate into a row factor (sin theta, cos theta, times dw) and a
-    column factor (cos phi, sin phi), so each band of rows is collapsed onto its columns as
-    rows arrive, and the columns by a segmented sum at the end.
+    column factor (cos phi, sin phi), so each band of rows is collapsed onto its columns, and
+    the columns by a segmented sum at the end. A band's rows are gathered until it is whole
+    and collapsed in one product: its sums are then the same bits however the rows were cut
+    into pieces, in whichever order and on however many threads they came (summing pieces
+    as they arrive would round differently from run to run).
     """
 
     def __init__(self, height, width, grid_width=GRID_WIDTH, grid_height=GRID_HEIGHT):
@@ -77,22 +80,37 @@ class CoarseCells:
         solid_angle = row_solid_angles(height, width)
         self.row_factors = np.stack([solid_angle * np.sin(theta), solid_angle * np.cos(theta)])
         self.ring_and_axial = np.zeros((len(self.row_edges) - 1, 2, width))
+        self.rows_missing = np.diff(self.row_edges)
+        self.band_rows = {}  # band: its luminance rows so far (float64), until it is whole
         self.lock = threading.Lock()
 
     def add(self, start, luminance_rows):
-        """Rows start .. start + len(luminance_rows) of the image's luminance (float64, H x W)."""
+        """Rows start .. start + len(luminance_rows) of the image's luminance (float64, H x W),
+        each row given once."""
         stop = start + len(luminance_rows)
         first = int(np.searchsorted(self.row_edges, start, side="right")) - 1
         for band in range(first, len(self.row_edges) - 1):
-            low, high = max(start, self.row_edges[band]), min(stop, self.row_edges[band + 1])
+            top, bottom = self.row_edges[band], self.row_edges[band + 1]
+            low, high = max(start, top), min(stop, bottom)
             if low >= high:
                 break
-            partial = self.row_factors[:, low:high] @ luminance_rows[low - start:high - start]
             with self.lock:
-                self.ring_and_axial[band] += partial
+                if band not in self.band_rows:
+                    self.band_rows[band] = np.empty((bottom - top, luminance_rows.shape[1]))
+                rows = self.band_rows[band]
+            rows[low - top:high - top] = luminance_rows[low - start:high - start]
+            with self.lock:
+                self.rows_missing[band] -= high - low
+                whole = self.rows_missing[band] == 0
+                if whole:
+                    del self.band_rows[band]
+            if whole:
+                self.ring_and_axial[band] = self.row_factors[:, top:bottom] @ rows
 
     def vectors(self):
         """(cells, 3) vectors whose length is at most the cell's energy, band by band."""
+        if self.rows_missing.any():
+            raise ValueError(f"{int(self.rows_missing.sum())} rows of the image were never added")
         ring, axial = self.ring_and_axial[:, 0], self.ring_and_axial[:, 1]
         columns = np.stack([ring * np.cos(self.phi), ring * np.sin(self.phi), axial], axis=-1)
         return np.add.reduceat(columns, self.column_edges[:-1], axis=1).reshape(-1, 3)

@@ -261,3 +261,29 @@ def test_cached_irradiance_from_cells_does_not_sweep_the_image_again(monkeypatch
     probe = cached_probe_irradiance(radiance, key="file-sha", cells=cells)
     np.testing.assert_allclose(probe.irradiance, full_resolution_irradiance(radiance, probe.normals), rtol=1e-9)
     assert cached_probe_irradiance(radiance, key="file-sha") is probe
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.data())
+def test_coarse_cells_are_the_same_bits_however_the_rows_are_cut_and_ordered(data):
+    """The cells do not depend on how the rows come (pieces, their order, threads): the stored error
+    is then the same bytes on every run and thread count. Summing pieces as they arrive does not do
+    this: rounding depends on the order."""
+    height, width = 40, 80
+    luminance_rows = luminance(np.random.default_rng(3).random((height, width, 3)) ** 6)
+    cuts = sorted(data.draw(st.sets(st.integers(1, height - 1), max_size=20), label="cuts"))
+    pieces = list(zip([0, *cuts], [*cuts, height]))
+    order = data.draw(st.permutations(pieces), label="order")
+    whole = CoarseCells(height, width, grid_width=8, grid_height=4)
+    whole.add(0, luminance_rows)
+    pieced = CoarseCells(height, width, grid_width=8, grid_height=4)
+    for start, stop in order:
+        pieced.add(start, luminance_rows[start:stop])
+    np.testing.assert_array_equal(pieced.vectors(), whole.vectors())
+
+
+def test_coarse_cells_refuse_to_give_sums_with_rows_missing():
+    cells = CoarseCells(10, 20, grid_width=4, grid_height=2)
+    cells.add(0, np.ones((7, 20)))
+    with pytest.raises(ValueError, match="3 rows of the image were never added"):
+        cells.vectors()
