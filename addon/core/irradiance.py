@@ -130,14 +130,16 @@ def irradiance_error(probe_irradiance, light_set, lookup_matrix=None):
     """{"rms": .., "max": ..} of the lights' irradiance error relative to the probe's mean.
 
     ``lookup_matrix`` is the one given to extract_lights; by default the light set's own
-    rotation. Its strength scale applies to the probe too.
+    rotation. Its strength scale applies to the probe too, so the error, a ratio, is taken at
+    strength 1: the lights are divided by it rather than the probe multiplied, which would
+    overflow (or lose digits) at extreme strengths that the lights themselves still hold.
     """
     if lookup_matrix is None:
         lookup_matrix = euler_xyz_matrix(light_set.rotation_euler_deg)
     directions = np.array([light.direction for light in light_set.lights]) @ np.asarray(lookup_matrix).T
-    strengths = np.array([light.strength for light in light_set.lights])
+    strengths = np.array([light.strength for light in light_set.lights]) / light_set.strength_scale
     lights = np.maximum(probe_irradiance.normals @ directions.T, 0.0) @ strengths
-    probe = light_set.strength_scale * probe_irradiance.irradiance
+    probe = probe_irradiance.irradiance
     mean = probe.mean()
     error = (lights - probe) / mean if mean > 0.0 else lights - probe  # a black probe has black lights
     return {"rms": float(np.sqrt(np.mean(error * error))), "max": float(np.abs(error).max())}

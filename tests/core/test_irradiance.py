@@ -195,6 +195,21 @@ def test_strength_scale_applies_to_both_sides():
     assert scaled["rms"] == pytest.approx(plain["rms"], rel=1e-9)
 
 
+@pytest.mark.parametrize("strength", [1e305, 1.5e307, 1e-300, 3e-305])
+def test_the_error_does_not_depend_on_the_strength_even_at_its_extremes(strength):
+    """A ratio of irradiances, both scaled by the strength. Scaling the probe's side first, its sum
+    over the 1000 normals overflowed (here at 1.5e307; at 1e305 for a brighter probe) and the error
+    read 0; near the smallest doubles the lights' strengths lose digits that a ratio at strength 1
+    keeps."""
+    radiance = np.random.default_rng(2).random((16, 32, 3)).astype(np.float32) ** 3
+    probe = ProbeIrradiance(radiance)
+    plain = irradiance_error(probe, extract_lights(radiance, 16))
+    assert plain["rms"] > 0.01
+    scaled = irradiance_error(probe, extract_lights(radiance, 16, strength_scale=strength))
+    assert scaled["rms"] == pytest.approx(plain["rms"], rel=1e-12)
+    assert scaled["max"] == pytest.approx(plain["max"], rel=1e-12)
+
+
 def test_cache_reuses_a_probe_by_its_pixels():
     radiance = np.random.default_rng(4).random((8, 16, 3)).astype(np.float32)
     first = cached_probe_irradiance(radiance)
