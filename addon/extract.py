@@ -13,6 +13,7 @@ from .arguments import OneLineParser, finite_number, non_negative_number, positi
 from .core.extract import METHODS
 from .core.light_formats import FORMATS, chosen_format, write_light_list
 from .core.lights import SUN_ANGLE_RULES
+from .core.output_file import require_writable
 from .core.overlay import overlay_png_pixels
 from .core.pipeline import ExtractionOptions, probe_file_lights
 from .core.png import write_png
@@ -99,18 +100,18 @@ def run(arguments):
     if len(weights) != len(probe_paths):
         raise ProbeError(f"--weights: {len(weights)} weight(s) for {len(probe_paths)} probe(s); give one per PROBE")
     outputs = {"-o": arguments.output}
-    if arguments.overlay:
+    if arguments.overlay is not None:
         outputs["--overlay"] = arguments.overlay
     require_separate_files(probe_paths, outputs)
-    for path in outputs.values():
-        require_writable(path)
+    for option, path in outputs.items():
+        require_writable(path, option)
     output_format = chosen_format(arguments.output, arguments.format)
     made = probe_file_lights(probe_paths, weights, ExtractionOptions.of(arguments))
     if made.warning:
         print(f"warning: {made.warning}", file=sys.stderr)
     written = []
     try:
-        if arguments.overlay:
+        if arguments.overlay is not None:
             write_png(arguments.overlay, overlay_png_pixels(made.radiance, made.light_set))
             written.append(arguments.overlay)
         write_light_list(arguments.output, made.document, output_format)
@@ -150,16 +151,6 @@ def _same_file(first, second):
     if os.path.exists(first) and os.path.exists(second):
         return os.path.samefile(first, second)
     return os.path.normcase(os.path.realpath(first)) == os.path.normcase(os.path.realpath(second))
-
-
-def require_writable(path):
-    folder = os.path.dirname(os.path.abspath(path))
-    if os.path.isdir(path):
-        raise ProbeError(f"{path}: is a folder, expected a file name")
-    if not os.path.isdir(folder):
-        raise ProbeError(f"{path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise ProbeError(f"{path}: folder {folder} is not writable")
 
 
 def main(argv=None, prog=PROG):

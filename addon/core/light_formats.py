@@ -33,6 +33,7 @@ FORMATS = {
                         "gltf_lights:write_gltf"),
 }
 DEFAULT_FORMAT = "json"
+USD_NAMES = "name the file .usda, .usdc or .usd"  # FORMATS["usd"].suffixes, as the advice in a refusal
 
 
 def format_of_suffix(path):
@@ -43,14 +44,19 @@ def format_of_suffix(path):
 
 def chosen_format(path, key=None):
     """The format to write ``path`` in: ``key`` if given, else the suffix's, else JSON. Raises
-    ProbeError (one line) for an unknown key, a format that cannot be written here, or a .usdz
+    ProbeError (one line) for an unknown key, a format that cannot be written here, a .usdz
     name (a zip package of a stage and its files, which no writer here makes: text in it would
-    not open)."""
-    if os.path.splitext(os.fspath(path))[1].lower() == ".usdz":
-        raise ProbeError(f"{os.fspath(path)}: USDZ packages are not written; name the file .usda, .usdc or .usd")
+    not open), or USD under a name that is not .usda, .usdc or .usd (USD tools pick a file's
+    format by its suffix, and would not open it)."""
+    suffix = os.path.splitext(os.fspath(path))[1].lower()
+    if suffix == ".usdz":
+        raise ProbeError(f"{os.fspath(path)}: USDZ packages are not written; {USD_NAMES}")
     key = key or format_of_suffix(path) or DEFAULT_FORMAT
     if key not in FORMATS:
         raise ProbeError(f"unknown light-list format {key!r} (choose from {', '.join(FORMATS)})")
+    if key == "usd" and suffix not in FORMATS["usd"].suffixes:
+        raise ProbeError(f"{os.fspath(path)}: USD tools open a file by its suffix and would not open this one; "
+                         f"{USD_NAMES}")
     reason = unavailable_reason(key)
     if reason is not None:
         raise ProbeError(f"{os.fspath(path)}: {reason}")

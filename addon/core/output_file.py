@@ -22,6 +22,8 @@ import stat
 import tempfile
 from contextlib import contextmanager
 
+from .probe import ProbeError
+
 
 @contextmanager
 def replacing(path, suffix=""):
@@ -50,6 +52,22 @@ def replacing(path, suffix=""):
         if os.path.lexists(temporary):
             os.unlink(temporary)
         raise
+
+
+def require_writable(path, what="output"):
+    """ProbeError (one line) unless ``path`` names a file that can be written: a name given (else
+    the message names ``what``, an option say), not a folder nor a name ending in a separator, in a
+    folder that exists and may be written to."""
+    path = os.fspath(path)
+    if not path:
+        raise ProbeError(f"{what}: no file name given; name the file to write")
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path) or path.endswith((os.sep, os.altsep or os.sep)):
+        raise ProbeError(f"{path}: is a folder, expected a file name")
+    if not os.path.isdir(folder):
+        raise ProbeError(f"{path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise ProbeError(f"{path}: folder {folder} is not writable")
 
 
 def write_bytes_atomically(path, data):

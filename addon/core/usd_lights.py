@@ -4,7 +4,8 @@ One UsdLuxDistantLight per light under a /MedianCutLights Xform (the default pri
 stage of 1 metre per unit, so Blender world directions need no change. Units and orientation are
 those of ``light_units``; each light also gets an orient op, and the ``medianCutLights:``
 attributes below carry what USD has no property for. The file format follows the name (.usda
-text, .usdc or .usd binary crate); any other name is written as .usda text.
+text, .usdc or .usd binary crate; light_formats refuses any other name, which USD tools would not
+open).
 """
 
 import os
@@ -17,7 +18,6 @@ from .output_file import replacing
 ROOT_PATH = "/MedianCutLights"
 LIGHT_NAME = "light_"  # followed by the light's index
 NAMESPACE = "medianCutLights:"
-USD_SUFFIXES = (".usda", ".usdc", ".usd")
 
 
 def light_list_stage(document):
@@ -58,8 +58,7 @@ def light_list_stage(document):
 
 def write_usd(path, document):
     """Write ``document`` as USD at ``path`` all or nothing (see output_file)."""
-    suffix = os.path.splitext(os.fspath(path))[1].lower()
-    with replacing(path, suffix=suffix if suffix in USD_SUFFIXES else ".usda") as temporary:
+    with replacing(path, suffix=os.path.splitext(os.fspath(path))[1].lower()) as temporary:
         stage = light_list_stage(document)  # held: its root layer dies with it
         try:
             written = stage.GetRootLayer().Export(temporary)

@@ -89,11 +89,37 @@ def test_blenders_usd_importer_makes_suns_four_times_brighter_and_twice_as_wide(
         assert np.isclose(angle / light["sun_angle"], 2.0, rtol=1e-6)
 
 
-@pytest.mark.parametrize("name, fmt, starts", [("lights.dat", "GLTF", b'{\n "asset"'), ("lights.dat", "USD", b"#usda"),
+@pytest.mark.parametrize("name, fmt, starts", [("lights.dat", "GLTF", b'{\n "asset"'), ("lights.usdc", "USD", b"PXR-USDC"),
                                                ("lights.usda", "JSON", b'{\n "format"')])
 def test_format_option_overrides_the_suffix(constellation, tmp_path, name, fmt, starts):
     assert bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / name), format=fmt) == {"FINISHED"}
     assert (tmp_path / name).read_bytes().startswith(starts)
+
+
+def refusal(**export):
+    """The one line the export operator refuses with."""
+    with pytest.raises(RuntimeError) as refused:
+        bpy.ops.world.median_cut_lights_export(**export)
+    message = str(refused.value).strip()
+    assert "\n" not in message and "Traceback" not in message, message
+    return message.removeprefix("Error: ")
+
+
+@pytest.mark.parametrize("name", ["lights.json", "lights", "lights.dat"])
+def test_usd_under_a_name_usd_cannot_open_is_refused_in_one_line(constellation, tmp_path, name):
+    before = sorted(os.listdir(tmp_path))
+    assert refusal(filepath=str(tmp_path / name), format="USD") == (
+        f"{tmp_path / name}: USD tools open a file by its suffix and would not open this one; "
+        "name the file .usda, .usdc or .usd")
+    assert sorted(os.listdir(tmp_path)) == before
+
+
+def test_an_empty_path_says_no_file_name_was_given(constellation, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    before = sorted(os.listdir(tmp_path))
+    assert refusal(filepath="") == "Export: no file name given; name the file to write"
+    assert refusal(filepath=str(tmp_path) + os.sep) == f"{tmp_path}{os.sep}: is a folder, expected a file name"
+    assert sorted(os.listdir(tmp_path)) == before
 
 
 def test_relative_path_is_next_to_the_saved_blend_file(constellation, tmp_path):
@@ -135,7 +161,7 @@ def test_usd_without_pxr_is_shown_unavailable_and_refused(constellation, tmp_pat
     descriptions = {identifier: description for identifier, _, description, _ in format_items(None, None)}
     assert descriptions["USD"].startswith("Unavailable: writing USD needs the pxr module")
     assert not descriptions["GLTF"].startswith("Unavailable")
-    for arguments in ({"filepath": str(tmp_path / "lights.usda")}, {"filepath": str(tmp_path / "x"), "format": "USD"}):
+    for arguments in ({"filepath": str(tmp_path / "lights.usda")}, {"filepath": str(tmp_path / "x.usdc"), "format": "USD"}):
         with pytest.raises(RuntimeError, match="writing USD needs the pxr module"):
             bpy.ops.world.median_cut_lights_export(**arguments)
     assert sorted(os.listdir(tmp_path)) == ["lights.json"]

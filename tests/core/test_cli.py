@@ -136,6 +136,25 @@ def test_bad_input_gives_one_clear_line_and_no_output(tmp_path, probe, case, mes
     assert not output.parent.exists() or os.listdir(output.parent) == []
 
 
+@pytest.mark.parametrize("output, overlay, message", [
+    ("", None, "-o: no file name given; name the file to write"),
+    ("lights.json", "", "--overlay: no file name given; name the file to write"),
+    ("new-folder/", None, "new-folder/: is a folder, expected a file name"),
+    ("lights.json", "here/", "here/: is a folder, expected a file name"),
+])
+def test_an_output_name_that_names_no_file_is_one_line(tmp_path, probe, output, overlay, message):
+    """An empty name used to be written into the current folder's path ("Is a directory"), an empty
+    --overlay ignored, and a name ending in / written as a file of the folder's name."""
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "here").mkdir()
+    result = subprocess.run([sys.executable, "-m", "addon", "extract", probe, "-n", "4", "-o", output,
+                             *(["--overlay", overlay] if overlay is not None else [])], cwd=work,
+                            env={**os.environ, "PYTHONPATH": REPO}, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1 and result.stderr == f"error: {message}\n", result.stderr
+    assert sorted(os.listdir(work)) == ["here"] and os.listdir(work / "here") == []
+
+
 def test_force_aspect_accepts_a_non_lat_long_image(tmp_path):
     source = write_exr(tmp_path / "square.exr", np.ones((16, 16, 3)))
     result = run_cli("extract", source, "-n", 4, "-o", tmp_path / "l.json", "--force-aspect")

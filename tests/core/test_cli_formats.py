@@ -60,10 +60,21 @@ def test_gltf_by_suffix(tmp_path, probe, json_lights, name, binary):
 def test_format_option_overrides_the_suffix(tmp_path, probe):
     assert run_cli("extract", probe, "-n", 4, "-o", tmp_path / "a.json", "--format", "gltf").returncode == 0
     assert run_cli("extract", probe, "-n", 4, "-o", tmp_path / "b.glb", "--format", "json").returncode == 0
-    assert run_cli("extract", probe, "-n", 4, "-o", tmp_path / "c.lights", "--format", "usd").returncode == 0
+    assert run_cli("extract", probe, "-n", 4, "-o", tmp_path / "c.usdc", "--format", "usd").returncode == 0
     assert json.loads((tmp_path / "a.json").read_text())["asset"]["version"] == "2.0"
     assert json.loads((tmp_path / "b.glb").read_text())["format"] == "median-cut-lights"
-    assert (tmp_path / "c.lights").read_text().startswith("#usda 1.0")
+    assert (tmp_path / "c.usdc").read_bytes().startswith(b"PXR-USDC")
+
+
+@pytest.mark.parametrize("name", ["x.json", "x.lights", "x"])
+def test_usd_under_a_name_usd_cannot_open_is_one_line_before_any_work(tmp_path, probe, name):
+    output = tmp_path / "out" / name
+    output.parent.mkdir()
+    result = run_cli("extract", probe, "-n", 4, "-o", output, "--format", "usd", "--overlay", tmp_path / "out" / "o.png")
+    assert result.returncode == 1 and result.stdout == ""
+    assert result.stderr.splitlines() == [f"error: {output}: USD tools open a file by its suffix and would not open "
+                                          "this one; name the file .usda, .usdc or .usd"]
+    assert os.listdir(output.parent) == []
 
 
 def test_usd_without_pxr_is_one_line_and_no_file(tmp_path, probe):

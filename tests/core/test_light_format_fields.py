@@ -164,24 +164,10 @@ def test_usd_in_memory_stage_is_z_up_metres_with_the_root_as_default_prim():
                                                              Sdf.Path("/MedianCutLights/light_0")]
 
 
-@pytest.mark.parametrize("name", ["lights.usdz", "lights.txt", "lights"])
-def test_usd_under_any_other_suffix_is_usda_text(tmp_path, name):
-    """As the module says: a name that is not .usda, .usdc or .usd gets .usda text, even a .usdz
-    (which pxr itself would refuse to export to)."""
-    document = hand_made_document(3)
-    write_usd(tmp_path / name, document)
-    assert os.listdir(tmp_path) == [name]
-    text = (tmp_path / name).read_text()
-    assert text.startswith("#usda 1.0\n")
-    layer = Sdf.Layer.CreateAnonymous(".usda")
-    assert layer.ImportFromString(text)
-    assert layer.GetPrimAtPath("/MedianCutLights/light_2").typeName == "DistantLight"
-
-
-def test_usd_export_error_is_one_line_naming_the_file_and_pxrs_reason(monkeypatch, tmp_path):
-    """Let write_usd hand pxr a .usdz temporary, which pxr refuses to export to: the OSError names
-    the file and the last line of pxr's error, and nothing is left behind."""
-    monkeypatch.setattr(usd_lights, "USD_SUFFIXES", (".usda", ".usdc", ".usd", ".usdz"))
+def test_usd_export_error_is_one_line_naming_the_file_and_pxrs_reason(tmp_path):
+    """write_usd itself (light_formats refuses the name first) hands pxr a .usdz temporary, which
+    pxr refuses to export to: the OSError names the file and the last line of pxr's error, and
+    nothing is left behind."""
     path = tmp_path / "lights.usdz"
     with pytest.raises(OSError) as raised:
         write_usd(path, hand_made_document(2))

@@ -149,22 +149,39 @@ def test_khronos_validator_checks_the_lights(tmp_path, document):
 @pytest.mark.parametrize("name, key, expected", [
     ("a/lights.json", None, "json"), ("lights.USDA", None, "usd"), ("lights.usdc", None, "usd"),
     ("lights.usd", None, "usd"), ("lights.gltf", None, "gltf"), ("lights.GLB", None, "gltf"),
-    ("lights.txt", None, "json"), (os.devnull, None, "json"), ("lights.json", "usd", "usd"),
-    ("lights.usda", "gltf", "gltf"),
+    ("lights.txt", None, "json"), (os.devnull, None, "json"), ("lights.usdc", "usd", "usd"),
+    ("lights.usda", "gltf", "gltf"), ("lights.json", "gltf", "gltf"), ("lights", "json", "json"),
 ])
 def test_the_suffix_picks_the_format_unless_one_is_named(name, key, expected):
     assert chosen_format(name, key) == expected
 
 
 def test_a_named_format_is_written_whatever_the_suffix(tmp_path, document):
+    """glTF and JSON readers go by the contents (Blender's glTF importer and the Khronos validator
+    read a glTF named .dat or .json); USD is the exception, below."""
     write_light_list(tmp_path / "a.dat", document, "gltf")
-    write_light_list(tmp_path / "b.dat", document, "usd")
     write_light_list(tmp_path / "c.usda", document, "json")
     assert json.loads((tmp_path / "a.dat").read_text())["asset"]["version"] == "2.0"
-    assert (tmp_path / "b.dat").read_text().startswith("#usda 1.0")
-    os.rename(tmp_path / "b.dat", tmp_path / "b.usda")  # pxr opens files by suffix
-    assert len(usd_lights(tmp_path / "b.usda")[1]) == document["count"]
     assert json.loads((tmp_path / "c.usda").read_text())["format"] == "median-cut-lights"
+
+
+@pytest.mark.parametrize("name", ["lights.json", "lights.dat", "lights", "lights.gltf", "lights.usda.txt"])
+def test_usd_under_a_name_usd_does_not_open_is_refused_in_one_line(tmp_path, document, name):
+    path = tmp_path / name
+    with pytest.raises(ProbeError) as error:
+        write_light_list(path, document, "usd")
+    assert str(error.value) == (f"{path}: USD tools open a file by its suffix and would not open this one; "
+                                "name the file .usda, .usdc or .usd")
+    assert os.listdir(tmp_path) == []
+
+
+def test_usd_text_under_another_name_does_not_open_in_pxr(tmp_path, document):
+    """Why the name is refused: the same .usda text that opens under .usda does not under .dat."""
+    write_usd(tmp_path / "lights.usda", document)
+    (tmp_path / "lights.dat").write_bytes((tmp_path / "lights.usda").read_bytes())
+    assert Usd.Stage.Open(str(tmp_path / "lights.usda"))
+    with pytest.raises(Exception, match="lights.dat"):
+        Usd.Stage.Open(str(tmp_path / "lights.dat"))
 
 
 def test_unknown_and_unavailable_formats_are_refused_in_one_line(monkeypatch, tmp_path, document):

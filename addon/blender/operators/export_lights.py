@@ -5,6 +5,7 @@ from bpy.props import EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
 from ...core import light_formats
+from ...core.output_file import require_writable
 from ...core.probe import ProbeError
 from ..rig import light_list_now
 
@@ -87,6 +88,7 @@ class WORLD_OT_median_cut_lights_export(bpy.types.Operator, ExportHelper):
         path = bpy.path.abspath(self.filepath)
         key = FORMAT_KEYS[self.format] if self.properties.is_property_set("format") else None
         try:
+            require_writable(path, "Export")
             light_formats.write_light_list(path, document, key)
         except ProbeError as error:
             self.report({"ERROR"}, str(error))
