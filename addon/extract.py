@@ -4,6 +4,7 @@ Runs the core in plain Python, without Blender. Every failure is one line on std
 non-zero exit, and no output file is left half-written.
 """
 
+import dataclasses
 import glob
 import importlib.util
 import os
@@ -106,7 +107,8 @@ def run(arguments):
     for option, path in outputs.items():
         require_writable(path, option)
     output_format = chosen_format(arguments.output, arguments.format)
-    made = probe_file_lights(probe_paths, weights, ExtractionOptions.of(arguments))
+    options = dataclasses.replace(ExtractionOptions.of(arguments), format=output_format)
+    made = probe_file_lights(probe_paths, weights, options)
     if made.warning:
         print(f"warning: {made.warning}", file=sys.stderr)
     written = []

@@ -14,7 +14,6 @@ from .sphere import euler_xyz_matrix
 from .variance_cut import variance_cut_regions
 
 
-
 @dataclass(frozen=True)
 class Method:
     """A way of cutting the probe into one region per light, as every interface names and shows it."""
@@ -60,11 +59,7 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
         raise ProbeError("a horizon split needs a lookup that keeps the world's up axis (no rotation, or a "
                          "turn about Z only); this one tilts it")
     regions = _regions(EnergyMap(radiance), count, method, horizon_split)  # the energy map is freed before the sweep
-    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused just below, in one line
-        lights = region_lights(radiance, regions, lookup_matrix, strength_scale, irradiance_cells)
-    if not all(np.all(np.isfinite(light.rgb)) for light in lights):
-        raise ProbeError(f"strength {strength_scale:g} makes the lights' irradiance overflow to infinity; "
-                         "use a smaller strength")
+    lights = region_lights(radiance, regions, lookup_matrix, strength_scale, irradiance_cells)
     return LightSet(lights=lights, width=width, height=height, method=method,
                     strength_scale=float(strength_scale),
                     rotation_euler_deg=tuple(float(a) for a in rotation_euler_deg), horizon_split=horizon_split)

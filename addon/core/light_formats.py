@@ -2,14 +2,22 @@
 operator's format choose from, and the one place that picks a writer.
 
 The format follows the file name's suffix unless one is named. Writers are imported when used,
-so that USD's pxr is only needed by whoever writes USD.
+so that USD's pxr is only needed by whoever writes USD. Nothing is written that a format's readers
+would not read back: every number finite, every light's rgb to float precision (require_readable).
 """
 
 import importlib
+import math
 import os
 from dataclasses import dataclass
+from typing import Callable
 
+import numpy as np
+
+from .light_units import blender_sun_read_back, gltf_read_back, usd_read_back
 from .probe import ProbeError
+
+READ_BACK_TOLERANCE = 2.0 ** -22  # of a light's brightest channel: a few roundings to single precision
 
 
 @dataclass(frozen=True)
@@ -19,6 +27,7 @@ class LightFormat:
     suffixes: tuple  # the first is the one given to a new file name
     description: str
     writer: str  # "module:function" in this package, called as function(path, document)
+    read_back: Callable = None  # light-list light -> the rgb its readers get back; None: rgb as written
 
 
 FORMATS = {
@@ -27,10 +36,10 @@ FORMATS = {
                         "light_list:write_json_atomically"),
     "usd": LightFormat("usd", "USD", (".usda", ".usd", ".usdc"),
                        "Universal Scene Description: one UsdLuxDistantLight per light (.usda text, "
-                       ".usdc/.usd binary)", "usd_lights:write_usd"),
+                       ".usdc/.usd binary)", "usd_lights:write_usd", usd_read_back),
     "gltf": LightFormat("gltf", "glTF 2.0", (".gltf", ".glb"),
                         "glTF 2.0: one KHR_lights_punctual directional light per light (.gltf text, .glb binary)",
-                        "gltf_lights:write_gltf"),
+                        "gltf_lights:write_gltf", gltf_read_back),
 }
 DEFAULT_FORMAT = "json"
 USD_NAMES = "name the file .usda, .usdc or .usd"  # FORMATS["usd"].suffixes, as the advice in a refusal
@@ -76,10 +85,57 @@ def unavailable_reason(key):
 
 
 def write_light_list(path, document, key=None):
-    """Write a light-list document to ``path`` in the chosen format (see chosen_format)."""
-    module_name, function_name = FORMATS[chosen_format(path, key)].writer.split(":")
+    """Write a light-list document to ``path`` in the chosen format (see chosen_format), once it is
+    known to hold it (see require_readable)."""
+    key = chosen_format(path, key)
+    require_readable(document, key)
+    module_name, function_name = FORMATS[key].writer.split(":")
     writer = getattr(importlib.import_module(f".{module_name}", __package__), function_name)
     writer(path, document)
+
+
+def require_readable(document, key):
+    """ProbeError (one line) unless the format ``key`` holds the light-list ``document``: every
+    number finite (no format has infinity or NaN), and every light's rgb as the format's readers
+    multiply it back from the numbers it stores, to float precision."""
+    where, value = next(_non_finite_numbers(document), (None, None))
+    if where is not None:
+        raise ProbeError(f"the light list's {where} is {value}, which no format holds; use a strength nearer 1")
+    light_format = FORMATS[key]
+    if light_format.read_back is not None:
+        _require_read_back(document, light_format.label, light_format.read_back,
+                           "use a strength nearer 1, or another format")
+
+
+def require_blender_suns_hold(document):
+    """ProbeError (one line) unless Blender's sun lamps, whose Strength and Color are single
+    precision, give back every light's rgb of ``document`` to float precision."""
+    _require_read_back(document, "Blender's sun lamps", blender_sun_read_back, "use a world strength nearer 1")
+
+
+def _require_read_back(document, label, read_back, advice):
+    for index, light in enumerate(document["lights"]):
+        rgb = np.asarray(light["rgb"], np.float64)
+        read = read_back(light)
+        if not np.all(np.abs(read - rgb) <= READ_BACK_TOLERANCE * np.max(rgb)):
+            raise ProbeError(f"{label} cannot hold light {index}'s irradiance rgb ({_numbers(rgb)}): it would read "
+                             f"back as ({_numbers(read)}); {advice}")
+
+
+def _non_finite_numbers(value, where=""):
+    """(where, number) of every infinite or NaN float in a JSON-like ``value`` ("lights[3].rgb[0]")."""
+    if isinstance(value, float) and not math.isfinite(value):
+        yield where, value
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield from _non_finite_numbers(item, f"{where}.{key}" if where else str(key))
+    elif isinstance(value, (list, tuple)):
+        for index, item in enumerate(value):
+            yield from _non_finite_numbers(item, f"{where}[{index}]")
+
+
+def _numbers(values):
+    return ", ".join(f"{float(value):.6g}" for value in values)
 
 
 def with_format_suffix(path, key):

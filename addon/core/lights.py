@@ -33,10 +33,12 @@ import numpy as np
 
 from .color import REC709_LUMA, luminance
 from .parallel import in_threads
+from .probe import ProbeError
 from .sphere import (column_azimuths, cone_angle, cone_mean_cosine, mean_cosine_cone_angle, pixel_direction,
                      row_polar_angles, row_solid_angles)
 
 CHUNK_PIXELS = 1 << 16  # pixels converted to float64 per step: their 1.5 MB stay in cache
+SMALLEST_NORMAL = float(np.finfo(np.float64).tiny)  # below it a double keeps fewer than its 53 bits
 
 
 @dataclass(frozen=True)
@@ -105,14 +107,15 @@ class LightSet:
 def region_lights(radiance, regions, lookup_matrix=None, strength_scale=1.0, irradiance_cells=None):
     """One Light per region of a tiling. ``lookup_matrix`` M maps world directions to image
     directions (a Mapping node's rotation), so a light's world direction is M^-1 (image direction).
-    ``irradiance_cells`` (irradiance.CoarseCells), when given, also gets the image's luminance."""
+    ``irradiance_cells`` (irradiance.CoarseCells), when given, also gets the image's luminance.
+    ProbeError where ``strength_scale`` takes the lights' rgb beyond what doubles hold."""
     height, width = radiance.shape[:2]
     moments = region_moments(radiance, regions, irradiance_cells)
+    scaled_rgb = _scaled_rgb(moments, strength_scale)
     to_world = np.linalg.inv(lookup_matrix) if lookup_matrix is not None else np.eye(3)
     solid_angle_rows = np.concatenate([[0.0], np.cumsum(row_solid_angles(height, width))])
     lights = []
-    for (x0, y0, x1, y1), moment in zip(regions, moments):
-        rgb = strength_scale * moment.rgb
+    for (x0, y0, x1, y1), moment, rgb in zip(regions, moments, scaled_rgb):
         if moment.energy > 0.0:
             length = np.linalg.norm(moment.direction_sum)
             image_direction = moment.direction_sum / length
@@ -132,6 +135,22 @@ def region_lights(radiance, regions, lookup_matrix=None, strength_scale=1.0, irr
             solid_angle=solid_angle, angle=float(cone_angle(solid_angle)),
             region=(int(x0), int(y0), int(x1), int(y1)), centroid_px=_floats(centroid), spread_angle=spread))
     return lights
+
+
+def _scaled_rgb(moments, strength_scale):
+    """Each region's rgb times ``strength_scale``; ProbeError (one line) where a light's rgb, or their
+    total, would overflow to infinity, or a lit region's fall below the smallest normal double,
+    where it keeps only a few digits (or none)."""
+    with np.errstate(over="ignore", under="ignore"):
+        scaled = [strength_scale * moment.rgb for moment in moments]
+        total = np.sum(scaled, axis=0)
+    if not (np.all(np.isfinite(scaled)) and np.all(np.isfinite(total))):
+        raise ProbeError(f"strength {float(strength_scale)!r} makes the lights' irradiance overflow to infinity; "
+                         "use a smaller strength")
+    if any(moment.rgb.max() > 0.0 and rgb.max() < SMALLEST_NORMAL for moment, rgb in zip(moments, scaled)):
+        raise ProbeError(f"strength {float(strength_scale)!r} makes the lights' irradiance underflow below "
+                         f"{SMALLEST_NORMAL:.3g}, where numbers lose their digits; use a larger strength")
+    return scaled
 
 
 @dataclass(frozen=True)

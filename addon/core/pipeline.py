@@ -14,6 +14,7 @@ import numpy as np
 from .extract import extract_lights
 from .horizon import horizon_is_a_row
 from .irradiance import CoarseCells, ProbeIrradiance, cached_probe_irradiance, irradiance_error
+from .light_formats import DEFAULT_FORMAT, require_readable
 from .light_list import light_list_document
 from .lights import LightSet
 from .mapping import rotation_euler_degrees
@@ -66,6 +67,7 @@ class ExtractionOptions:
     sun_angle: str = "region"  # a lights.SUN_ANGLE_RULES name
     angle_scale: float = 1.0
     force_aspect: bool = False  # accept an image that is not 2:1
+    format: str = DEFAULT_FORMAT  # the light_formats key the light list is for: it must hold the lights
 
     @classmethod
     def of(cls, settings):
@@ -87,8 +89,8 @@ class ProbeFileLights:
 
 def probe_file_lights(probe_paths, weights, options, recorded=None):
     """The light list of the probe files ``probe_paths`` lit together (their ``weights`` as a Mix or Add
-    Shader's), under ExtractionOptions ``options``. ``recorded``: the (path, sha256) the document gives each probe
-    where the files read are copies of them (a cluster worker's)."""
+    Shader's), under ExtractionOptions ``options``; ProbeError where its format cannot hold it. ``recorded``: the
+    (path, sha256) the document gives each probe where the files read are copies of them (a cluster worker's)."""
     started = time.perf_counter()
     lookup = euler_xyz_matrix(options.rotation)
     sources = [MapSource(prepare_radiance(read_probe_pixels(path), options.force_aspect, name=path), weight, lookup)
@@ -111,5 +113,6 @@ def probe_file_lights(probe_paths, weights, options, recorded=None):
                             for (path, sha256), weight, source in zip(recorded, weights, sources)]
     document = light_list_document(made.light_set, *recorded[largest], extra=extra, sun_angle_rule=options.sun_angle,
                                    sun_angle_scale=options.angle_scale)
+    require_readable(document, options.format)
     seconds = {"read": loaded - started, "extract": time.perf_counter() - loaded}
     return ProbeFileLights(document, made.light_set, radiance, seconds, warning)

@@ -12,7 +12,7 @@ import os
 
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdLux
 
-from .light_units import angle_degrees, quaternion_z_to, usd_intensity_color
+from .light_units import angle_degrees, quaternion_z_to, usd_intensity_exposure_color
 from .output_file import replacing
 
 ROOT_PATH = "/MedianCutLights"
@@ -41,8 +41,10 @@ def light_list_stage(document):
     digits = len(str(max(len(document["lights"]) - 1, 0)))
     for index, light in enumerate(document["lights"]):
         distant = UsdLux.DistantLight.Define(stage, f"{ROOT_PATH}/{LIGHT_NAME}{index:0{digits}d}")
-        intensity, color = usd_intensity_color(light["rgb"], light["sun_angle"])
+        intensity, exposure, color = usd_intensity_exposure_color(light["rgb"], light["sun_angle"])
         distant.CreateIntensityAttr(intensity)
+        if exposure:
+            distant.CreateExposureAttr(float(exposure))
         distant.CreateColorAttr(Gf.Vec3f(*color))
         distant.CreateNormalizeAttr(True)
         distant.CreateAngleAttr(angle_degrees(light["sun_angle"]))

@@ -122,6 +122,25 @@ def test_an_empty_path_says_no_file_name_was_given(constellation, tmp_path, monk
     assert sorted(os.listdir(tmp_path)) == before
 
 
+@pytest.mark.parametrize("strength, read", [(3e38, "(inf, inf, inf)"), (1e-41, "(2.23")])
+def test_lamps_a_float32_cannot_hold_are_never_made(empty_file, bundled_probe, strength, read):
+    """A sun's Strength is single precision: a Background strength of 3e38 would make lamps of
+    Strength inf, one of 1e-41 lamps of a few digits (float32's subnormals). Create Lights refuses
+    in one line, and the scene is as it was; strength 1e30 is still held."""
+    _, _, background = environment_world(empty_file, bundled_probe("forest.exr"), strength=strength)
+    assert background.inputs["Strength"].default_value == pytest.approx(strength, rel=1e-3)
+    with pytest.raises(RuntimeError) as refused:
+        bpy.ops.world.median_cut_lights(count=4)
+    message = str(refused.value).strip().removeprefix("Error: ")
+    assert "\n" not in message and message.startswith("Blender's sun lamps cannot hold light 0's irradiance rgb ")
+    assert f"it would read back as {read}" in message and message.endswith("; use a world strength nearer 1")
+    assert [obj.type for obj in bpy.data.objects] == [] and len(bpy.data.lights) == 0
+    assert [collection.name for collection in bpy.data.collections] == []
+    background.inputs["Strength"].default_value = 1e30
+    assert bpy.ops.world.median_cut_lights(count=4) == {"FINISHED"}
+    assert all(np.isfinite(lamp.energy) and lamp.energy > 1e29 for lamp in bpy.data.lights)
+
+
 def test_relative_path_is_next_to_the_saved_blend_file(constellation, tmp_path):
     (tmp_path / "project").mkdir()
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "project" / "scene.blend"))

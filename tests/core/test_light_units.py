@@ -5,7 +5,7 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from addon.core.light_units import (LUMENS_PER_WATT, angle_degrees, blender_to_gltf, gltf_intensity_color,
-                                    quaternion_z_to, usd_intensity_color)
+                                    quaternion_z_to, usd_intensity_exposure_color)
 
 channels = st.floats(0.0, 1e4, allow_subnormal=False)
 rgbs = st.tuples(channels, channels, channels)
@@ -23,12 +23,34 @@ def rotate(quaternion, vector):
 
 @given(rgbs)
 def test_usd_intensity_is_luminance_and_times_color_gives_rgb(rgb):
-    intensity, color = usd_intensity_color(rgb)
-    assert np.isclose(intensity, 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2], rtol=1e-12, atol=0)
+    intensity, exposure, color = usd_intensity_exposure_color(rgb)
+    intensity = np.ldexp(intensity, exposure)  # as UsdLux reads it
+    assert np.isclose(intensity, 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2], rtol=1e-12, atol=1e-300)
     if intensity > 0:
         np.testing.assert_allclose(intensity * np.array(color), rgb, rtol=1e-12, atol=1e-300)
     else:
         assert color == (1.0, 1.0, 1.0)
+
+
+FLOAT32_LARGEST, FLOAT32_SMALLEST_NORMAL = 3.4028234663852886e38, 2.0 ** -126  # IEEE 754 binary32
+
+
+@given(st.floats(1e-300, 1e300), st.sampled_from([0.0, 0.5, np.pi]))
+def test_usd_exposure_keeps_every_intensity_a_full_precision_float32(scale, angle):
+    """UsdLux: intensity x 2^exposure; USD keeps both in float32. Where the Strength fits a float32's
+    normal range the exposure is 0 and the intensity that Strength; beyond, the exposure is a whole
+    power of two and the intensity lies in [0.5, 1): stored as float32, both read back to float32
+    precision. The Strength is worked out here: luminance times the cone's mean cosine."""
+    rgb = scale * np.array([0.3, 1.1, 0.05])
+    strength = (0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]) * (1 + np.cos(angle / 2)) / 2
+    intensity, exposure, color = usd_intensity_exposure_color(rgb, angle)
+    assert exposure == int(exposure)
+    if FLOAT32_SMALLEST_NORMAL <= strength <= FLOAT32_LARGEST:
+        assert exposure == 0 and np.isclose(intensity, strength, rtol=1e-15, atol=0)
+    else:
+        assert 0.5 <= intensity < 1.0 and np.isclose(intensity * 2.0 ** exposure, strength, rtol=1e-15, atol=0)
+    stored = float(np.float32(intensity)) * 2.0 ** float(np.float32(exposure))
+    assert np.isclose(stored, strength, rtol=2 ** -23, atol=0)
 
 
 @given(rgbs)
@@ -69,7 +91,7 @@ def test_single_precision_inputs_are_computed_in_double():
     rgb32 = np.array([0.1, 0.7, 0.3], np.float32)
     rgb = rgb32.astype(np.float64)  # the same numbers, exactly
     luminance = 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
-    intensity, color = usd_intensity_color(rgb32)
+    intensity, _, color = usd_intensity_exposure_color(rgb32)
     assert np.isclose(intensity, luminance, rtol=1e-15, atol=0)
     np.testing.assert_allclose(color, rgb / luminance, rtol=1e-15, atol=0)
     lux, color = gltf_intensity_color(rgb32)

@@ -5,6 +5,7 @@ import time
 import bpy
 
 from ...core.color import luminance
+from ...core.light_formats import require_blender_suns_hold
 from ...core.light_list import light_list_document
 from ...core.pipeline import world_lights
 from ...core.probe import ProbeError
@@ -50,13 +51,14 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         scene = context.scene
         try:
             probe, pixels, made = self.world_lights(context)
+            document = _light_list(probe, pixels, made, self)
+            require_blender_suns_hold(document)  # a lamp's Strength is single precision
         except ProbeError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         except MemoryError as error:  # NumPy's message says how much it needed
             self.report({"ERROR"}, f"Out of memory: {error or 'the world image needs more memory than is free'}")
             return {"CANCELLED"}
-        document = _light_list(probe, pixels, made, self)
         followed, budget = self.replace_lamps(scene, probe, made, document)
         if self.preview:
             show_region_preview(made.world_map.radiance, made.light_set)
