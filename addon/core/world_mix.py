@@ -37,6 +37,7 @@ from .sphere import direction_from_angles, row_solid_angles
 INTERPOLATIONS = ("Linear", "Closest", "Cubic", "Smart")  # an Environment Texture's interpolation menu
 SUPERSAMPLES = 2  # samples per pixel along each axis when resampling
 CHUNK_PIXELS = 1 << 16  # samples taken at a time: bounds the memory of the gathers
+FLOAT32_NORMAL = (float(np.finfo(np.float32).tiny), float(np.finfo(np.float32).max))  # full precision
 
 
 @dataclass(frozen=True)
@@ -75,14 +76,20 @@ def mix_world_maps(sources, constant_rgb=(0.0, 0.0, 0.0)):
     height, width = max((source.radiance.shape[:2] for source in sources), key=lambda shape: shape[0] * shape[1])
     to_frame = np.linalg.inv(frame)
     combined = np.zeros((height, width, 3), np.float32)
-    for source, lookup in zip(sources, lookups):
-        relative = lookup @ to_frame
-        if source.radiance.shape[:2] == (height, width) and np.array_equal(relative, np.eye(3)):
-            combined += np.float32(source.weight) * source.radiance
-        else:
-            combined += np.float32(source.weight) * resample(source.radiance, relative, width, height,
-                                                             source.interpolation)
-    combined += constant.astype(np.float32)
+    for index, source in enumerate(sources, 1):  # mixed in single precision: each weight must be a float32
+        if not FLOAT32_NORMAL[0] <= source.weight <= FLOAT32_NORMAL[1]:
+            raise ProbeError(f"the weight of probe {index}, {float(source.weight)!r}, is beyond what single-precision "
+                             f"pixels are mixed with ({FLOAT32_NORMAL[0]:.3g} to {FLOAT32_NORMAL[1]:.3g}); use a "
+                             "weight nearer 1")
+    with np.errstate(over="ignore"):  # refused just below, in one line
+        for source, lookup in zip(sources, lookups):
+            relative = lookup @ to_frame
+            if source.radiance.shape[:2] == (height, width) and np.array_equal(relative, np.eye(3)):
+                combined += np.float32(source.weight) * source.radiance
+            else:
+                combined += np.float32(source.weight) * resample(source.radiance, relative, width, height,
+                                                                 source.interpolation)
+        combined += constant.astype(np.float32)
     if not np.all(np.isfinite(combined)):
         raise ProbeError("the weighted probes overflow (their radiance times their weight passes 3.4e38); "
                          "use smaller weights")

@@ -205,3 +205,19 @@ def test_extract_many_reports_a_probe_glTF_cannot_hold_and_does_the_others(tmp_p
     assert summary["bright.exr"]["error"].startswith("glTF 2.0 cannot hold light ")
     assert not (out / "bright.gltf").exists()
     assert any(line.startswith("bad probe: glTF 2.0 cannot hold light ") for line in result.stderr.splitlines())
+
+
+@pytest.mark.parametrize("weights, message", [
+    (("1e308", "1e308"), "error: the weight of probe 1, 1e+308, is beyond what single-precision pixels are mixed"),
+    (("5e-324", "1"), "error: the weight of probe 1, 5e-324, is beyond what single-precision pixels are mixed"),
+    (("3e38", "3e38"), "error: the weighted probes overflow (their radiance times their weight passes 3.4e38)"),
+])
+def test_extract_refuses_weights_a_mix_cannot_hold_in_one_line(tmp_path, probe, weights, message):
+    """Probes lit together are mixed in single precision: a weight beyond it, or a mix beyond it, is one
+    line (overflowing used to print NumPy's warning too)."""
+    second = write_exr(tmp_path / "second.exr", probe_pixels(brightest=2.0))
+    result = run_command("extract", probe, second, "--weights", *weights, "-n", 4, "-o", tmp_path / "lights.json")
+    assert result.returncode == 1 and result.stdout == ""
+    [line] = result.stderr.splitlines()
+    assert line.startswith(message), line
+    assert not (tmp_path / "lights.json").exists()

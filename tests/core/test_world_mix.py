@@ -292,9 +292,9 @@ def test_invertibility_is_judged_in_float64():
     assert world.radiance is image  # a uniform scale moves no solid angle
 
 
-def test_weighted_maps_that_overflow_float32_are_refused():
+def test_weighted_maps_that_overflow_float32_are_refused_without_a_warning():
     image = np.full((4, 8, 3), 3e38, np.float32)  # twice 3e38 passes float32's 3.4e38
-    with pytest.raises(ProbeError) as error, np.errstate(over="ignore"):
+    with pytest.raises(ProbeError) as error, np.errstate(over="raise"):  # a warning would be a second line
         mix_world_maps([MapSource(image, 1.0), MapSource(image, 1.0)])
     assert str(error.value) == ("the weighted probes overflow (their radiance times their weight passes 3.4e38); "
                                 "use smaller weights")
@@ -321,6 +321,12 @@ GOOD = MapSource(np.ones((4, 8, 3), np.float32), 1.0)
     ([GOOD, GOOD], (float("inf"), 0, 0), "the uniform colour (inf, 0.0, 0.0) must be three finite non-negative numbers"),
     ([GOOD, GOOD], (-1, 0, 0), "the uniform colour (-1.0, 0.0, 0.0) must be three finite non-negative numbers"),
     ([GOOD], (1, 0), "the uniform colour (1.0, 0.0) must be three finite non-negative numbers"),
+    ([GOOD, MapSource(GOOD.radiance, 5e-324)], (0, 0, 0),  # float32 would make it 0: the probe would vanish
+     "the weight of probe 2, 5e-324, is beyond what single-precision pixels are mixed with (1.18e-38 to 3.4e+38); "
+     "use a weight nearer 1"),
+    ([MapSource(GOOD.radiance, 1e39), GOOD], (0, 0, 0),  # float32 would make it inf
+     "the weight of probe 1, 1e+39, is beyond what single-precision pixels are mixed with (1.18e-38 to 3.4e+38); "
+     "use a weight nearer 1"),
 ])
 def test_bad_maps_are_refused(sources, constant, message):
     with pytest.raises(ProbeError) as error:
