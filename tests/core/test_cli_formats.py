@@ -70,7 +70,8 @@ def test_format_option_overrides_the_suffix(tmp_path, probe):
 def test_usd_under_a_name_usd_cannot_open_is_one_line_before_any_work(tmp_path, probe, name):
     output = tmp_path / "out" / name
     output.parent.mkdir()
-    result = run_cli("extract", probe, "-n", 4, "-o", output, "--format", "usd", "--overlay", tmp_path / "out" / "o.png")
+    result = run_cli("extract", probe, "-n", 4, "-o", output, "--format", "usd",
+                     "--overlay", tmp_path / "out" / "o.png")
     assert result.returncode == 1 and result.stdout == ""
     assert result.stderr.splitlines() == [f"error: {output}: USD tools open a file by its suffix and would not open "
                                           "this one; name the file .usda, .usdc or .usd"]

@@ -60,7 +60,8 @@ def test_the_light_list_is_the_same_bytes_on_any_number_of_threads(thread_limit,
 
     def light_list_bytes():
         made = world_lights([MapSource(radiance, 1.0, np.eye(3))], 256, "median-cut")
-        document = light_list_document(made.light_set, "probe.exr", "00", extra={"irradiance_error": made.irradiance_error})
+        document = light_list_document(made.light_set, "probe.exr", "00",
+                                       extra={"irradiance_error": made.irradiance_error})
         return repr(document).encode()
 
     thread_limit(1)
