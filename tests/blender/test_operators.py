@@ -240,7 +240,7 @@ def test_export_errors_leave_no_file(empty_file, bundled_probe, tmp_path):
         bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / "none.json"))
     environment_world(empty_file, bundled_probe("forest.exr"))
     bpy.ops.world.median_cut_lights(count=4)
-    with pytest.raises(RuntimeError, match="Cannot write"):
+    with pytest.raises(RuntimeError, match=r"no_such_folder.lights.json: folder .*no_such_folder does not exist"):
         bpy.ops.world.median_cut_lights_export(filepath=str(tmp_path / "no_such_folder" / "lights.json"))
     assert list(tmp_path.iterdir()) == []
 
