@@ -4,20 +4,20 @@ One UsdLuxDistantLight per light under a /MedianCutLights Xform (the default pri
 stage of 1 metre per unit, so Blender world directions need no change. Units and orientation are
 those of ``light_units``; each light also gets an orient op, and the ``medianCutLights:``
 attributes below carry what USD has no property for. The file format follows the name (.usda
-text, .usdc or .usd binary crate); any other name is written as .usda text.
+text, .usdc or .usd binary crate; light_formats refuses any other name, which USD tools would not
+open).
 """
 
 import os
 
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdLux
 
-from .light_units import angle_degrees, quaternion_z_to, usd_intensity_color
+from .light_units import angle_degrees, quaternion_z_to, usd_intensity_exposure_color
 from .output_file import replacing
 
 ROOT_PATH = "/MedianCutLights"
 LIGHT_NAME = "light_"  # followed by the light's index
 NAMESPACE = "medianCutLights:"
-USD_SUFFIXES = (".usda", ".usdc", ".usd")
 
 
 def light_list_stage(document):
@@ -41,8 +41,10 @@ def light_list_stage(document):
     digits = len(str(max(len(document["lights"]) - 1, 0)))
     for index, light in enumerate(document["lights"]):
         distant = UsdLux.DistantLight.Define(stage, f"{ROOT_PATH}/{LIGHT_NAME}{index:0{digits}d}")
-        intensity, color = usd_intensity_color(light["rgb"], light["sun_angle"])
+        intensity, exposure, color = usd_intensity_exposure_color(light["rgb"], light["sun_angle"])
         distant.CreateIntensityAttr(intensity)
+        if exposure:
+            distant.CreateExposureAttr(float(exposure))
         distant.CreateColorAttr(Gf.Vec3f(*color))
         distant.CreateNormalizeAttr(True)
         distant.CreateAngleAttr(angle_degrees(light["sun_angle"]))
@@ -58,8 +60,7 @@ def light_list_stage(document):
 
 def write_usd(path, document):
     """Write ``document`` as USD at ``path`` all or nothing (see output_file)."""
-    suffix = os.path.splitext(os.fspath(path))[1].lower()
-    with replacing(path, suffix=suffix if suffix in USD_SUFFIXES else ".usda") as temporary:
+    with replacing(path, suffix=os.path.splitext(os.fspath(path))[1].lower()) as temporary:
         stage = light_list_stage(document)  # held: its root layer dies with it
         try:
             written = stage.GetRootLayer().Export(temporary)

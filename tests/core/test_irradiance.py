@@ -195,6 +195,21 @@ def test_strength_scale_applies_to_both_sides():
     assert scaled["rms"] == pytest.approx(plain["rms"], rel=1e-9)
 
 
+@pytest.mark.parametrize("strength", [1e305, 1.5e307, 1e-300, 3e-305])
+def test_the_error_does_not_depend_on_the_strength_even_at_its_extremes(strength):
+    """A ratio of irradiances, both scaled by the strength. Scaling the probe's side first, its sum
+    over the 1000 normals overflowed (here at 1.5e307; at 1e305 for a brighter probe) and the error
+    read 0; near the smallest doubles the lights' strengths lose digits that a ratio at strength 1
+    keeps."""
+    radiance = np.random.default_rng(2).random((16, 32, 3)).astype(np.float32) ** 3
+    probe = ProbeIrradiance(radiance)
+    plain = irradiance_error(probe, extract_lights(radiance, 16))
+    assert plain["rms"] > 0.01
+    scaled = irradiance_error(probe, extract_lights(radiance, 16, strength_scale=strength))
+    assert scaled["rms"] == pytest.approx(plain["rms"], rel=1e-12)
+    assert scaled["max"] == pytest.approx(plain["max"], rel=1e-12)
+
+
 def test_cache_reuses_a_probe_by_its_pixels():
     radiance = np.random.default_rng(4).random((8, 16, 3)).astype(np.float32)
     first = cached_probe_irradiance(radiance)
@@ -261,3 +276,29 @@ def test_cached_irradiance_from_cells_does_not_sweep_the_image_again(monkeypatch
     probe = cached_probe_irradiance(radiance, key="file-sha", cells=cells)
     np.testing.assert_allclose(probe.irradiance, full_resolution_irradiance(radiance, probe.normals), rtol=1e-9)
     assert cached_probe_irradiance(radiance, key="file-sha") is probe
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.data())
+def test_coarse_cells_are_the_same_bits_however_the_rows_are_cut_and_ordered(data):
+    """The cells do not depend on how the rows come (pieces, their order, threads): the stored error
+    is then the same bytes on every run and thread count. Summing pieces as they arrive does not do
+    this: rounding depends on the order."""
+    height, width = 40, 80
+    luminance_rows = luminance(np.random.default_rng(3).random((height, width, 3)) ** 6)
+    cuts = sorted(data.draw(st.sets(st.integers(1, height - 1), max_size=20), label="cuts"))
+    pieces = list(zip([0, *cuts], [*cuts, height]))
+    order = data.draw(st.permutations(pieces), label="order")
+    whole = CoarseCells(height, width, grid_width=8, grid_height=4)
+    whole.add(0, luminance_rows)
+    pieced = CoarseCells(height, width, grid_width=8, grid_height=4)
+    for start, stop in order:
+        pieced.add(start, luminance_rows[start:stop])
+    np.testing.assert_array_equal(pieced.vectors(), whole.vectors())
+
+
+def test_coarse_cells_refuse_to_give_sums_with_rows_missing():
+    cells = CoarseCells(10, 20, grid_width=4, grid_height=2)
+    cells.add(0, np.ones((7, 20)))
+    with pytest.raises(ValueError, match="3 rows of the image were never added"):
+        cells.vectors()
