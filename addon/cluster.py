@@ -94,6 +94,7 @@ def connected(workers=None, scheduler=None):
         stack.enter_context(dask.config.set({"distributed.admin.large-graph-warning-threshold": "16GB"}))
         if scheduler:
             try:
+                check_address(scheduler)  # a Client refused for its address would wait 60 s for its loop on exit
                 client = stack.enter_context(distributed.Client(scheduler, set_as_default=False))
             except Exception as error:  # OSError when unreachable, ValueError or TypeError for a bad address
                 raise ClusterError(f"cannot reach the Dask scheduler at {scheduler} ({error}); start it with "
@@ -111,6 +112,19 @@ def connected(workers=None, scheduler=None):
             client = stack.enter_context(distributed.Client(cluster, set_as_default=False))
             client.wait_for_workers(workers)
         yield client
+
+
+def check_address(address):
+    """ValueError where ``address`` is not one Dask can connect to: an unknown scheme, or no host and port
+    where its transport needs them (tcp://HOST:PORT). Other transports (inproc, ucx) have addresses of their own."""
+    from distributed.comm import parse_address
+    from distributed.comm.registry import get_backend
+
+    scheme, location = parse_address(address)
+    try:
+        get_backend(scheme).get_address_host_port(location)
+    except NotImplementedError:
+        pass
 
 
 def identities(client, identify):

@@ -226,6 +226,22 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(tiny_probes, tmp_path):
     assert len([line for line in result.stderr.splitlines() if "error" in line.lower()]) == 1, result.stderr
 
 
+@pytest.mark.parametrize("address", ["foo:bar", "farm", "nope://farm:8786"])
+def test_a_malformed_scheduler_address_is_one_line_and_the_end(tiny_probes, tmp_path, address):
+    """A Client refused for its address used to wait 60 s for its event loop on the way out, then print
+    "Exception ignored in Client.__del__" and a TimeoutError."""
+    started = time.monotonic()
+    result = subprocess.run(
+        [sys.executable, COMPARE, "--scheduler", address, "--hdri", tiny_probes[0], "--counts", "4", "--scene", SCENE,
+         "--out", str(tmp_path)], capture_output=True, text=True, timeout=50, cwd=REPO)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert re.fullmatch(rf"compare: error: cannot reach the Dask scheduler at {re.escape(address)} \(.+\); start it "
+                        r"with 'dask scheduler' or check --scheduler", lines[-1])
+    assert not [line for line in lines if "Exception" in line or "Traceback" in line], result.stderr
+    assert time.monotonic() - started < 30
+
+
 def test_without_dask_the_cluster_options_are_one_line_and_the_sequential_path_never_imports_it(tiny_probes,
                                                                                                  tmp_path):
     hide = tmp_path / "hide"
