@@ -11,6 +11,9 @@ import time
 import bpy
 
 from ..blender.lamps import constellation_document
+from ..core.probe import ProbeError
+from ..core.probe_file import native_output_silenced
+from .world_probe import read_file_image
 
 
 class RenderFailure(Exception):
@@ -20,6 +23,31 @@ class RenderFailure(Exception):
 def open_scene(path):
     bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
     return bpy.context.scene
+
+
+def blender_message(error):
+    """A RuntimeError's message as Blender's operators word it, without their "Error: " prefix."""
+    return str(error).strip().removeprefix("Error: ")
+
+
+def read_image_file(path):
+    """H x W x C float32 scene-linear pixels of the image file at ``path``, row 0 at the top, read as the
+    add-on reads a world's image (OpenEXR where it is installed, else Blender's own loader: all that
+    Blender's own Python has); ProbeError naming the file where Blender cannot read it, the decoders' own
+    messages about a damaged file silenced."""
+    with native_output_silenced():
+        try:
+            image = bpy.data.images.load(path, check_existing=False)
+        except RuntimeError as error:
+            raise ProbeError(f"{path}: Blender cannot load it ({blender_message(error)})") from None
+        try:
+            return read_file_image(image, path)[0]
+        except ProbeError:
+            if not image.has_data:  # Blender could not decode the file
+                raise ProbeError(f"{path}: Blender cannot read it as an image") from None
+            raise
+        finally:
+            bpy.data.images.remove(image)
 
 
 def environment_node(world):

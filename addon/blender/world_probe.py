@@ -184,9 +184,7 @@ def read_world_image(image):
         path = os.path.normpath(bpy.path.abspath(image.filepath, library=image.library))
         if not os.path.isfile(path):
             raise ProbeError(f"Image '{image.name}': file {path} is missing on disk")
-        pixels, reader = _read_exr_file(image, path)
-        if pixels is None:
-            pixels, reader = _read_image_pixels(image), "image.pixels"
+        pixels, reader = read_file_image(image, path)
         return ProbePixels(_radiance(pixels, image), path, file_sha256(path), reader)
     pixels = _read_image_pixels(image)
     if image.packed_file is not None:
@@ -194,6 +192,15 @@ def read_world_image(image):
     else:
         source, digest = f"generated:{image.name}", _sha256(pixels.tobytes())
     return ProbePixels(_radiance(pixels, image), source, digest, "image.pixels")
+
+
+def read_file_image(image, path):
+    """(H x W x C float32 pixels top row first, their reader) of ``image``, loaded from its file at
+    ``path``: through OpenEXR where that gives exactly what Blender renders, else as Blender decodes it."""
+    pixels, reader = _read_exr_file(image, path)
+    if pixels is None:
+        pixels, reader = _read_image_pixels(image), "image.pixels"
+    return pixels, reader
 
 
 def _read_exr_file(image, path):
@@ -229,7 +236,6 @@ def _read_image_pixels(image):
     width, height = image.size
     if width * height == 0:
         raise ProbeError(f"Image '{image.name}' cannot be read: Blender could not load it")
-    _check_aspect(width, height, image)
     flat = np.empty(width * height * image.channels, np.float32)
     image.pixels.foreach_get(flat)
     pixels = flat.reshape(height, width, image.channels)[::-1]  # image.pixels start at the bottom row

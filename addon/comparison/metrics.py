@@ -16,11 +16,14 @@ All images are linear H x W x 3 float arrays of the same shape, row 0 at the top
   placement and shadows.
 
 - ``flip``: mean HDR-FLIP (NVIDIA's perceptual difference of HDR images, 0 = alike, 1 = as
-  different as can be), where the ``flip-evaluator`` package is installed; None otherwise.
+  different as can be), where the ``flip-evaluator`` package is installed and the reference is
+  not black (flip_left_out); None otherwise.
   SSIM is left out: it needs a second imaging library and says less than FLIP about HDR.
 """
 
 import numpy as np
+
+from ..core.color import luminance
 
 try:
     import flip_evaluator
@@ -29,6 +32,9 @@ except ImportError:  # optional: the other measures do not need it
 
 REL_MSE_EPSILON = 0.01
 TRIMMED_FRACTION = 0.001
+# HDR-FLIP takes its exposures from the reference's peak and median luminance, the median raised to float32's
+# epsilon, and ends the whole process (exit(-1)) when the peak is below that: it needs a peak above it.
+FLIP_LEAST_PEAK = 2 * float(np.finfo(np.float32).eps)
 
 
 def error_metrics(image, reference):
@@ -53,9 +59,19 @@ def error_metrics(image, reference):
             "mean_bias": [float(b) for b in bias], "flip": hdr_flip(image, reference)}
 
 
-def hdr_flip(image, reference):
-    """Mean HDR-FLIP of ``image`` against ``reference``, or None without flip-evaluator."""
+def flip_left_out(reference):
+    """Why HDR-FLIP cannot measure against ``reference`` ("flip-evaluator is not installed", "the reference is
+    black"), or None when it can."""
     if flip_evaluator is None:
+        return "flip-evaluator is not installed"
+    if not float(luminance(np.asarray(reference)).max()) > FLIP_LEAST_PEAK:
+        return "the reference is black"
+    return None
+
+
+def hdr_flip(image, reference):
+    """Mean HDR-FLIP of ``image`` against ``reference``, or None where flip_left_out says why not."""
+    if flip_left_out(reference):
         return None
     _, mean, _ = flip_evaluator.evaluate(np.ascontiguousarray(reference, np.float32),
                                          np.ascontiguousarray(image, np.float32), "HDR", applyMagma=False)

@@ -11,9 +11,9 @@ import sys
 import tempfile
 
 from ..arguments import OneLineParser, angle_scale, choice_of, percent, positive_int
+from ..blender.scene_render import read_image_file
 from ..cluster import add_cluster_options, cluster_option_problem
 from ..core.probe import ProbeError
-from ..core.probe_file import read_probe_pixels
 from .model import (DEFAULT_ANGLE_SCALE, DEFAULT_HORIZON_SPLIT, DEFAULT_SHADOWS, DIFFUSE_ALBEDO, ENGINES,
                     HORIZON_SPLITS, LAMP_METHODS, MATERIALS, REFLECTIONS, SHADOWS)
 
@@ -83,8 +83,9 @@ def build_parser():
                         help="scene to render (default: the file Blender has open, else "
                              "blend_scenes/course_scene.blend); its world must have an Environment Texture")
     parser.add_argument("--hdri", nargs="+", metavar="PATH",
-                        help="lat-long probes (EXR or Radiance .hdr) to compare, each in turn as the world "
-                             f"(default: Blender's bundled {' and '.join(DEFAULT_PROBES)})")
+                        help="lat-long probes (EXR, Radiance .hdr or any image Blender reads) to compare, each in "
+                             "turn as the world, each checked before anything renders (default: Blender's bundled "
+                             f"{' and '.join(DEFAULT_PROBES)})")
     parser.add_argument("--counts", nargs="+", type=positive_int, default=[4, 16, 64, 256], metavar="N",
                         help="lamp constellation sizes (default: 4 16 64 256)")
     parser.add_argument("--lamp-methods", nargs="+", choices=LAMP_METHODS, default=["median-cut"],
@@ -174,8 +175,8 @@ def check_options(options, default_probe_folder):
     for path in options.hdri:
         if not os.path.isfile(path):
             raise OptionError(f"--hdri: no such file: {path}")
-        try:  # a whole read: a corrupt file must fail here, not once per render
-            read_probe_pixels(path)
+        try:  # a whole read, as the add-on reads a world's image: a corrupt file must fail here, not once per render
+            read_image_file(path)
         except (ProbeError, OSError) as error:
             raise OptionError(f"--hdri: {error}") from None
     if len(set(options.hdri)) != len(options.hdri):

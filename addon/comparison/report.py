@@ -81,6 +81,7 @@ def page(document):
         rotation=" ".join(f"{angle:g}" for angle in settings["rotation"]), blender=settings["blender"],
         cpu_count=settings["cpu_count"], machine=settings["machine"], date=document.get("date", "an unknown date"),
         failures=render("failed_paragraph", text=f"{failed} render(s) failed: see the tables below.") if failed else "",
+        left_out=joined((render("note", text=line) for line in document.get("left_out", [])), "\n"),
         **error_scale(), probes=joined(sections, "\n"))
 
 

@@ -20,11 +20,11 @@ from ..core.light_list import light_set_from_document, read_light_list
 from ..core.overlay import overlay_png_pixels
 from ..core.png import write_png
 from ..core.probe import ProbeError, prepare_radiance
-from ..core.probe_file import file_sha256, read_exr, read_probe_pixels
+from ..core.probe_file import file_sha256
 from ..ledger import Ledger, LedgerError
 from . import imaging, report
 from .distributed import render_on_cluster
-from .metrics import error_metrics
+from .metrics import error_metrics, flip_left_out
 from .model import (ENGINES, RESULTS, RenderSettings, entry_key, is_results_document, new_entry, plan, probe_labels,
                     probe_names, regions_key, row_name, row_of, row_order, upgraded)
 from .options import DEFAULT_SCENE
@@ -149,6 +149,8 @@ def run(options, stream=sys.stderr):
     failed = [e for e in results.document["renders"] if e["error"]]
     if failed:
         print(f"{len(failed)} render(s) failed; see {results.path}", file=stream)
+    for line in results.document["left_out"]:
+        print(line, file=stream)
     print(f"report: {os.path.join(options.out, report.PAGE)}", file=stream)
     return 1 if failed else 0
 
@@ -213,8 +215,20 @@ def finish(results, options, stream):
         finish_probe(probe, [e for e in renders if e["probe"] == probe], options.out, stream, labels[probe],
                      names[probe])
         for probe in dict.fromkeys(entry["probe"] for entry in renders)]
+    results.document["left_out"] = left_out(results.document["probes"])
     results.save()
     report.write_page(options.out, results.document)
+
+
+def left_out(probes):
+    """One line for each reason a measure was left out, naming the probes it concerns unless it is all of
+    them: ["HDR-FLIP left out: flip-evaluator is not installed"]."""
+    reasons = {}
+    for probe in probes:
+        if probe["flip_left_out"]:
+            reasons.setdefault(probe["flip_left_out"], []).append(probe["name"])
+    return [f"HDR-FLIP left out{'' if len(names) == len(probes) else ' for ' + ', '.join(names)}: {reason}"
+            for reason, names in reasons.items()]
 
 
 def finish_probe(probe, entries, out, stream, label, name):
@@ -236,7 +250,8 @@ def finish_probe(probe, entries, out, stream, label, name):
         if entry_key(entry) in documents:
             entry["irradiance_error"] = documents[entry_key(entry)].get("irradiance_error")
     summary = {"path": probe, "label": label, "name": name, "exposure": exposure, "overlays": {},
-               "reference": reference_entry["image"] if reference_entry else None}
+               "reference": reference_entry["image"] if reference_entry else None,
+               "flip_left_out": None if reference is None else flip_left_out(reference)}
     draw_overlays(summary, [e for e in entries if entry_key(e) in documents], documents, out, stream)
     return summary
 
@@ -249,7 +264,7 @@ def read_renders(entries, out):
         if entry["error"] is not None or not entry["exr"]:
             continue
         try:
-            image = read_exr(os.path.join(out, entry["exr"]))
+            image = scene_render.read_image_file(os.path.join(out, entry["exr"]))[:, :, :3]
         except ProbeError as error:
             entry["error"] = f"cannot read the render back: {error}"
             continue
@@ -280,7 +295,7 @@ def draw_overlays(summary, lamp_entries, documents, out, stream):
     {"median-cut" or "median-cut+horizon": {count: png}}."""
     probe = summary["path"]
     try:
-        radiance = prepare_radiance(read_probe_pixels(probe), name=probe)
+        radiance = prepare_radiance(scene_render.read_image_file(probe), name=probe)
     except (ProbeError, OSError) as error:
         summary["overlay_error"] = str(error)
         print(f"no region overlays for {probe}: {error}", file=stream)

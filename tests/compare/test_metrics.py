@@ -1,9 +1,14 @@
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 from addon.comparison.imaging import colormap, display_exposure, error_image, tone_map
 from addon.comparison import metrics
 from addon.comparison.metrics import error_metrics
+
+from tests.conftest import REPO
 
 rng = np.random.default_rng(7)
 REFERENCE = rng.uniform(0.1, 2.0, size=(12, 20, 3))
@@ -21,6 +26,28 @@ def test_flip_is_measured_where_flip_evaluator_is_installed(monkeypatch):
     assert 0.0 < error_metrics(noisy, REFERENCE)["flip"] < 1.0
     monkeypatch.setattr(metrics, "flip_evaluator", None)
     assert error_metrics(noisy, REFERENCE)["flip"] is None
+
+
+def test_a_black_reference_leaves_flip_out_instead_of_ending_the_process():
+    """HDR-FLIP ends the whole process (exit 255, "Start exposure must be smaller than stop exposure!") on a
+    reference whose peak luminance is below float32's epsilon; the pictures of a black probe must still be made."""
+    pytest.importorskip("flip_evaluator")
+    script = ("import numpy as np; from addon.comparison.metrics import error_metrics; "
+              "black = np.zeros((8, 16, 3)); dim = black.copy(); dim[2, 3] = 1e-7; "
+              "print([error_metrics(black + 0.5, reference)['flip'] for reference in (black, dim)])")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=REPO, timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert result.stdout.strip() == "[None, None]"
+
+
+def test_flip_says_why_it_is_left_out(monkeypatch):
+    pytest.importorskip("flip_evaluator")
+    dim = np.zeros((8, 16, 3))
+    dim[2, 3] = 1e-6  # a peak above float32's epsilon: HDR-FLIP can set its exposures
+    assert metrics.flip_left_out(dim) is None and error_metrics(dim * 0.5, dim)["flip"] > 0.0
+    assert metrics.flip_left_out(np.zeros((8, 16, 3))) == "the reference is black"
+    monkeypatch.setattr(metrics, "flip_evaluator", None)
+    assert metrics.flip_left_out(REFERENCE) == "flip-evaluator is not installed"
 
 
 def test_bias_is_the_relative_change_of_each_channel_mean():

@@ -100,7 +100,7 @@ def test_a_file_that_is_not_a_probe_is_refused(capsys, tmp_path):
     broken = tmp_path / "broken.hdr"
     broken.write_bytes(b"PNG or something")
     line = refused(capsys, ["--hdri", str(broken), "--out", str(tmp_path / "out")])
-    assert line == f"compare: error: --hdri: {broken}: not an OpenEXR or Radiance .hdr image"
+    assert line == f"compare: error: --hdri: {broken}: Blender cannot read it as an image"
 
 
 def test_an_unwritable_out_folder_is_refused(capsys, probe, tmp_path):

@@ -121,9 +121,11 @@ def results_document(probe="/probes/sky.exr", name="sky.exr", label="sky", scene
 
 def hostile_document():
     """Every text of the document that reaches the page, as markup that would run if it went in raw."""
-    return results_document(probe=f"/probes/{HOSTILE}/sky.exr", name=f"{HOSTILE}.exr", label=HOSTILE_LABEL,
-                            scene=f"/scenes/{HOSTILE_FILE_NAME}", machine=HOSTILE, error=f"cannot read {HOSTILE}",
-                            overlay_error=HOSTILE, image=HOSTILE_IMAGE)
+    document = results_document(probe=f"/probes/{HOSTILE}/sky.exr", name=f"{HOSTILE}.exr", label=HOSTILE_LABEL,
+                                scene=f"/scenes/{HOSTILE_FILE_NAME}", machine=HOSTILE,
+                                error=f"cannot read {HOSTILE}", overlay_error=HOSTILE, image=HOSTILE_IMAGE)
+    document["left_out"] = [f"HDR-FLIP left out for {HOSTILE}.exr: the reference is black"]
+    return document
 
 
 class Elements(HTMLParser):
@@ -208,6 +210,14 @@ def test_the_page_shows_the_document_s_probe_renders_tables_and_plots():
     assert len(elements.attributes("polyline", "points")) == 4 * 2 * 2 + 4 + 2 * 2
 
 
+def test_the_page_says_which_measures_were_left_out_and_why():
+    document = results_document()
+    assert Elements(page(document)).texts("p", "note")[1].startswith("Each error image shows")
+    document["left_out"] = ["HDR-FLIP left out: flip-evaluator is not installed",
+                            "HDR-FLIP left out for sky.exr: the reference is black"]
+    assert Elements(page(document)).texts("p", "note")[1:3] == document["left_out"]
+
+
 def test_the_same_document_gives_the_same_page_bytes_whatever_the_order_of_its_keys(tmp_path):
     document = results_document()
 
@@ -257,8 +267,9 @@ def test_every_text_of_the_document_goes_into_the_page_as_text_never_as_markup()
     assert "x" not in elements.attributes("img", "src")
     notes = elements.texts("p", "note")
     assert f"Scene {HOSTILE_FILE_NAME}, every material" in notes[0] and f"({HOSTILE}); run of" in notes[0]
+    assert notes[1] == f"HDR-FLIP left out for {HOSTILE}.exr: the reference is black"
     assert elements.texts("h2") == [f"{HOSTILE}.exr"] and elements.attributes("h2", "id") == [HOSTILE_LABEL]
-    assert notes[2].startswith(f"/probes/{HOSTILE}/sky.exr, 256×128;")
+    assert notes[3].startswith(f"/probes/{HOSTILE}/sky.exr, 256×128;")
     assert elements.texts("p", "failed") == ["1 render(s) failed: see the tables below.",
                                              f"No region overlay: {HOSTILE}"]
     assert elements.texts("span", "failed") == [f"failed: cannot read {HOSTILE}", f"cannot read {HOSTILE}"]

@@ -18,7 +18,7 @@ from addon.core.probe_file import read_probe_pixels
 from addon.core.light_list import light_set_from_document
 from tests.exr_files import write_exr
 
-from .conftest import COMPARE, REPO, SCENE, run_compare
+from .conftest import BLENDERS_PYTHON_LACKS, COMPARE, REPO, SCENE, run_compare, run_without
 
 COUNTS = [4, 16]
 WORLD_SAMPLES = [4, 16, 64]
@@ -462,6 +462,41 @@ def test_a_second_run_on_one_out_is_refused_naming_the_first(small_probes, tmp_p
                         rf"\(process {os.getpid()} on .*\); wait for it to finish or choose another --out",
                         result.stderr.strip().splitlines()[-1])
     assert sorted(os.listdir(tmp_path)) == ["results.json"]
+
+
+def test_only_bpy_and_numpy_are_needed_and_the_page_names_what_was_left_out(tmp_path):
+    """As in Blender's own Python, which has none of the optional packages: the default probes (Blender's bundled
+    EXRs) and the renders are read by Blender's loader, the overlays drawn, every measure but HDR-FLIP made, and
+    the page says why HDR-FLIP is not."""
+    pytest.importorskip("bpy")
+    out = tmp_path / "out"
+    result = run_without(BLENDERS_PYTHON_LACKS, COMPARE, "--counts", 4, "--samples", 2, "--world-samples", 2,
+                         "--reference-samples", 4, "--resolution-percent", 5, "--scene", SCENE, "--out", out)
+    assert result.returncode == 0, result.stderr
+    document = load(out)
+    assert [os.path.basename(probe["path"]) for probe in document["probes"]] == ["forest.exr", "sunset.exr"]
+    assert len(document["renders"]) == 6
+    for entry in document["renders"]:
+        assert entry["error"] is None and entry["flip"] is None and os.path.isfile(out / entry["image"])
+        if entry["method"] != "reference":
+            assert_metrics_of_the_files(out, entry, reference_of(document["renders"], entry))
+    for probe in document["probes"]:
+        assert [os.path.isfile(out / path) for path in probe["overlays"]["median-cut"].values()] == [True]
+    left_out = "HDR-FLIP left out: flip-evaluator is not installed"
+    assert document["left_out"] == [left_out] and left_out in result.stderr.splitlines()
+    assert f'<p class="note">{left_out}</p>' in (out / "index.html").read_text(encoding="utf-8")
+
+
+def test_a_measure_left_out_is_named_once_with_the_probes_it_concerns():
+    pytest.importorskip("bpy")
+    from addon.comparison.runner import left_out
+
+    missing = [{"name": name, "flip_left_out": "flip-evaluator is not installed"} for name in ("a.exr", "b.exr")]
+    assert left_out(missing) == ["HDR-FLIP left out: flip-evaluator is not installed"]
+    dark = [{"name": "a.exr", "flip_left_out": None}, {"name": "b.exr", "flip_left_out": "the reference is black"},
+            {"name": "c.exr", "flip_left_out": "the reference is black"}]
+    assert left_out(dark) == ["HDR-FLIP left out for b.exr, c.exr: the reference is black"]
+    assert left_out(dark[:1]) == []
 
 
 def test_a_render_with_nan_pixels_is_a_failure_not_a_nan_in_results_json(tmp_path):

@@ -63,6 +63,32 @@ def test_an_unreadable_probe_fails_the_render_instead_of_rendering_pink(course, 
         scene_render.set_probe(course, str(broken), (0.0, 0.0, 0.0))
 
 
+def test_image_files_read_the_same_through_blender_as_through_openexr(tmp_path, monkeypatch):
+    """Blender's own Python has no OpenEXR: Blender's loader then reads the probes and the renders back, with
+    row 0 at the top and the linear values OpenEXR gives, and leaves no image behind."""
+    from addon.blender import world_probe
+
+    rgb = np.random.default_rng(5).random((16, 32, 3), dtype=np.float32) * 10.0
+    rgb[0, :] = 100.0  # a bright top row: a row flip would be obvious
+    path = write_exr(tmp_path / "probe.exr", rgb)
+    images = len(bpy.data.images)
+    through_openexr = scene_render.read_image_file(path)
+    monkeypatch.setattr(world_probe, "_openexr_importable", lambda: False)
+    through_blender = scene_render.read_image_file(path)
+    assert through_openexr.shape == (16, 32, 3) and through_blender.shape == (16, 32, 4)  # Blender's is RGBA
+    np.testing.assert_array_equal(through_openexr, rgb)
+    np.testing.assert_allclose(through_blender[:, :, :3], rgb, rtol=1e-6)
+    assert len(bpy.data.images) == images
+
+
+def test_radiance_files_read_through_blender_as_openimageio_decodes_them(shared_probe):
+    from addon.core.probe_file import read_radiance
+
+    pytest.importorskip("OpenImageIO")
+    path = shared_probe("probulator/uffizi.hdr")
+    assert np.array_equal(scene_render.read_image_file(path)[:, :, :3], read_radiance(path))
+
+
 def test_renders_are_repeatable_and_written_whole(course, probe, tmp_path):
     scene_render.set_probe(course, probe, (0.0, 0.0, 0.0))
     scene_render.configure_render(course, "CYCLES", 2, 3, seed=5)
