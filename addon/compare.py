@@ -31,7 +31,7 @@ def main():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
     probes = bpy.utils.system_resource("DATAFILES", path=os.path.join("studiolights", "world"))
-    options = parse_options(arguments, default_probe_folder=probes or None)
+    options = parse_options(arguments, default_probe_folder=probes or None, default_scene=bpy.data.filepath or None)
 
     import addon
     from addon.cluster import ClusterError

@@ -13,7 +13,7 @@ import bpy
 from ..blender.lamps import constellation_document
 from ..core.probe import ProbeError
 from ..core.probe_file import native_output_silenced
-from .world_probe import read_file_image
+from .world_probe import find_world_probe, read_file_image
 
 
 class RenderFailure(Exception):
@@ -21,13 +21,25 @@ class RenderFailure(Exception):
 
 
 def open_scene(path):
-    bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
+    """The scene of the .blend file at ``path``, opened afresh; RenderFailure where Blender cannot open it."""
+    try:
+        bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
+    except RuntimeError as error:
+        raise RenderFailure(f"Blender cannot open it ({blender_message(error)})") from None
     return bpy.context.scene
 
 
 def blender_message(error):
     """A RuntimeError's message as Blender's operators word it, without their "Error: " prefix."""
     return str(error).strip().removeprefix("Error: ")
+
+
+def check_world(scene, probe_path, rotation_deg):
+    """RenderFailure or ProbeError unless ``probe_path`` goes into the scene's world as every render puts it
+    there, and the add-on's operator finds it lighting that world. Only this copy of the file changes: every
+    render opens the file afresh."""
+    set_probe(scene, probe_path, rotation_deg)
+    find_world_probe(scene.world)
 
 
 def read_image_file(path):

@@ -159,10 +159,10 @@ def render_on_cluster(todo, settings, options, results, labels, progress, resolu
                 start = time.perf_counter()
                 result = future.result()
                 fetched = time.perf_counter()
-                store(options.out, result)
+                failure = result["failure"] or store(options.out, result)
                 result["cluster"].update(fetch_seconds=round(fetched - start, 3),
                                          store_seconds=round(time.perf_counter() - fetched, 3))
-                entry.update(result["fields"], error=result["failure"], cluster=result["cluster"])
+                entry.update(result["fields"] if failure is None else {}, error=failure, cluster=result["cluster"])
             else:  # the task itself failed: its workers died (KilledWorker), or the cluster went away
                 error = future.exception()
                 entry["error"] = f"{type(error).__name__}: {error}"
@@ -175,11 +175,14 @@ def render_on_cluster(todo, settings, options, results, labels, progress, resolu
 
 
 def store(out, result):
-    """Write a finished render's EXR and light list into --out (each whole or not at all)."""
+    """Write a finished render's light list and EXR into --out, each whole or not at all, in the order a
+    sequential run writes them; why they could not be written (the render's failure, as there), or None."""
     fields = result["fields"]
-    if result["exr"] is not None:
-        path = os.path.join(out, fields["exr"])
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        write_bytes_atomically(path, result["exr"])
-    if result["lights"] is not None:
-        write_json_atomically(os.path.join(out, fields["lights"]), result["lights"])
+    try:
+        os.makedirs(os.path.dirname(os.path.join(out, fields["exr"])), exist_ok=True)
+        if result["lights"] is not None:
+            write_json_atomically(os.path.join(out, fields["lights"]), result["lights"])
+        write_bytes_atomically(os.path.join(out, fields["exr"]), result["exr"])
+    except OSError as error:
+        return f"{type(error).__name__}: {error}"
+    return None

@@ -11,9 +11,9 @@ import sys
 import tempfile
 
 from ..arguments import OneLineParser, angle_scale, choice_of, percent, positive_int
-from ..blender.scene_render import read_image_file
+from ..blender.scene_render import RenderFailure, check_world, open_scene, read_image_file
 from ..cluster import add_cluster_options, cluster_option_problem
-from ..core.probe import ProbeError
+from ..core.probe import ProbeError, prepare_radiance
 from .model import (DEFAULT_ANGLE_SCALE, DEFAULT_HORIZON_SPLIT, DEFAULT_SHADOWS, DIFFUSE_ALBEDO, ENGINES,
                     HORIZON_SPLITS, LAMP_METHODS, MATERIALS, REFLECTIONS, SHADOWS)
 
@@ -152,39 +152,32 @@ def build_parser():
 
 
 
-def parse_options(argv, default_probe_folder=None):
+def parse_options(argv, default_probe_folder=None, default_scene=None):
     """Parsed and checked options; exits with one line on stderr when something is wrong.
 
-    ``default_probe_folder`` is Blender's bundled studio-light folder, used when --hdri is absent.
+    ``default_probe_folder`` is Blender's bundled studio-light folder, used when --hdri is absent;
+    ``default_scene`` the file Blender has open, used when --scene is absent (else DEFAULT_SCENE).
     """
     parser = build_parser()
     options = parser.parse_args(argv)
     try:
-        check_options(options, default_probe_folder)
+        check_options(options, default_probe_folder, default_scene)
     except OptionError as error:
         parser.error(str(error))
     return options
 
 
-def check_options(options, default_probe_folder):
+def check_options(options, default_probe_folder, default_scene):
     if options.hdri is None:
         if default_probe_folder is None:
             raise OptionError("no --hdri given and no bundled Blender HDRIs to fall back on")
         options.hdri = [os.path.join(default_probe_folder, name) for name in DEFAULT_PROBES]
     options.hdri = [os.path.abspath(path) for path in options.hdri]
     for path in options.hdri:
-        if not os.path.isfile(path):
-            raise OptionError(f"--hdri: no such file: {path}")
-        try:  # a whole read, as the add-on reads a world's image: a corrupt file must fail here, not once per render
-            read_image_file(path)
-        except (ProbeError, OSError) as error:
-            raise OptionError(f"--hdri: {error}") from None
-    if len(set(options.hdri)) != len(options.hdri):
-        raise OptionError("--hdri: the same probe is given twice")
-    if options.scene is not None:
-        options.scene = os.path.abspath(options.scene)
-        if not os.path.isfile(options.scene):
-            raise OptionError(f"--scene: no such file: {options.scene}")
+        check_file("--hdri", path, "an image file")
+    check_distinct_files(options.hdri)
+    options.scene = os.path.abspath(options.scene or default_scene or DEFAULT_SCENE)
+    check_file("--scene", options.scene, "a .blend file")
     if not all(math.isfinite(angle) for angle in options.rotation):
         raise OptionError(f"--rotation: {' '.join(f'{a:g}' for a in options.rotation)} is not three finite angles")
     options.counts = sorted(set(options.counts))
@@ -200,11 +193,60 @@ def check_options(options, default_probe_folder):
     options.horizon_split = [HORIZON_SPLITS[h] for h in HORIZON_SPLITS if h in options.horizon_split]
     options.angle_scales = sorted(set(options.angle_scales), reverse=True)
     options.world_samples = sorted(set(options.world_samples))
-    options.out = os.path.abspath(options.out)
-    check_writable_folder(options.out)
     problem = cluster_option_problem(options)
     if problem:
         raise OptionError(problem)
+    for path in options.hdri:
+        check_probe(path, options.counts[-1])
+    check_scene(options.scene, options.hdri[0], options.rotation)
+    options.out = os.path.abspath(options.out)
+    check_writable_folder(options.out)
+
+
+def check_file(option, path, kind):
+    """Refuse a path that is no file, saying whether it is a folder or nothing at all."""
+    if os.path.isdir(path):
+        raise OptionError(f"{option}: {path} is a folder, not {kind}")
+    if not os.path.isfile(path):
+        raise OptionError(f"{option}: no such file: {path}")
+
+
+def check_distinct_files(paths):
+    """Refuse a probe given twice, also under another name (a link, a hard link, another spelling): its
+    renders would be made twice and one row would hide the other."""
+    for index, path in enumerate(paths):
+        earlier = next((other for other in paths[:index] if os.path.samefile(other, path)), None)
+        if earlier == path:
+            raise OptionError(f"--hdri: {path} is given twice")
+        if earlier is not None:
+            raise OptionError(f"--hdri: {path} is the same file as {earlier}")
+
+
+def check_scene(path, probe, rotation):
+    """Refuse a scene that Blender cannot open, or whose world cannot hold ``probe`` or give the lamps their
+    light: every render, or every lamp render, would fail on it."""
+    try:
+        check_world(open_scene(path), probe, rotation)
+    except (RenderFailure, ProbeError) as failure:
+        raise OptionError(f"--scene: {path}: {failure}") from None
+
+
+def check_probe(path, most_lamps):
+    """Refuse a probe that the lamps cannot be made from, before anything renders (every lamp render would
+    fail on it): read whole, as the add-on reads a world's image (a damaged file fails here, not once per
+    render), 2:1, validated as the add-on validates it (finite, not black), and a pixel for each lamp."""
+    try:
+        pixels = read_image_file(path)
+        height, width = pixels.shape[:2]
+        if width != 2 * height:
+            raise ProbeError(f"{path}: {width}x{height} is not a 2:1 lat-long (equirectangular) image, "
+                             "which the lamps need")
+        prepare_radiance(pixels, name=path)
+    except (ProbeError, OSError) as error:
+        raise OptionError(f"--hdri: {error}") from None
+    if most_lamps > width * height:
+        raise OptionError(f"--counts: {path} is {width}x{height}, too small for {most_lamps} lamps "
+                          f"(at most {width * height}, one a pixel)")
 
 
 def check_writable_folder(folder):

@@ -27,7 +27,6 @@ from .distributed import render_on_cluster
 from .metrics import error_metrics, flip_left_out
 from .model import (ENGINES, RESULTS, RenderSettings, entry_key, is_results_document, new_entry, plan, probe_labels,
                     probe_names, regions_key, row_name, row_of, row_order, upgraded)
-from .options import DEFAULT_SCENE
 from .render_step import attempt_render
 
 RENDER_SETTINGS = ("scene", "resolution", "rotation", "materials")
@@ -134,8 +133,6 @@ def clock(seconds):
 def run(options, stream=sys.stderr):
     """Make every missing render, then the metrics, pictures and page; 0 if all renders exist, else 1.
     One run at a time per --out: a second is refused (LedgerError) while the first holds the folder."""
-    if options.scene is None:
-        options.scene = bpy.data.filepath or DEFAULT_SCENE
     scene = scene_render.open_scene(options.scene)
     scene_render.configure_render(scene, "CYCLES", options.reference_samples, options.resolution_percent)
     resolution = scene_render.render_resolution(scene)

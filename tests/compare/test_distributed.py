@@ -38,12 +38,21 @@ def exr_contents(path):
 
 @pytest.fixture(scope="module")
 def tiny_probes(tmp_path_factory):
-    """A 32x16 sky with a sun and a grey 16x8 one (too small for 256 lamps: a failing render)."""
+    """A 32x16 sky with a sun and a grey one."""
     pytest.importorskip("bpy")
     folder = tmp_path_factory.mktemp("probes")
     sky = np.full((16, 32, 3), 0.3)
     sky[3, 9] = 300.0
-    return [write_exr(folder / "sun.exr", sky), write_exr(folder / "grey.exr", np.full((8, 16, 3), 0.5))]
+    return [write_exr(folder / "sun.exr", sky), write_exr(folder / "grey.exr", np.full((16, 32, 3), 0.5))]
+
+
+def grey_256_light_list(out, probes):
+    """Where the grey probe's 256-lamp light list goes in ``out``. A folder made there fails that render as no
+    check before the run can foresee: where a sequential render writes it, and where the client stores a worker's."""
+    from addon.comparison.model import Variant, output_stem, probe_labels
+
+    variant = Variant(probes[1], "CYCLES", "lamps", 256, 16, "median-cut", False, "hard", None, "world")
+    return os.path.join(out, output_stem(variant, probe_labels(probes)[probes[1]]) + ".json")
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +63,7 @@ def default_runs(tiny_probes, tmp_path_factory):
     started = {}
     for name, extra in (("sequential", []), ("workers", ["--workers", 2])):
         out = tmp_path_factory.mktemp(name)
+        os.makedirs(grey_256_light_list(out, tiny_probes))
         started[name] = out, subprocess.Popen([sys.executable, COMPARE, *map(str, arguments), "--out", str(out),
                                                *map(str, extra)], cwd=REPO, stdout=subprocess.DEVNULL,
                                               stderr=subprocess.PIPE, text=True)
@@ -65,17 +75,21 @@ def default_runs(tiny_probes, tmp_path_factory):
     return runs
 
 
-def test_workers_2_give_the_sequential_runs_exrs_bit_for_bit_and_its_entries(default_runs):
+def test_workers_2_give_the_sequential_runs_exrs_bit_for_bit_and_its_entries(default_runs, tiny_probes):
     """Cycles' pixels do not depend on its thread count (1 per worker here, all cores sequentially); the
     files differ only in Blender's Date, render-time and File stamps."""
     (sequential_out, _, sequential), (workers_out, stderr, workers) = default_runs["sequential"], default_runs["workers"]
     assert len(sequential["renders"]) == len(workers["renders"]) == 18
     assert [identity(e) for e in workers["renders"]] == [identity(e) for e in sequential["renders"]]
     for ours, theirs in zip(workers["renders"], sequential["renders"]):
+        if theirs["error"]:  # the same failure, of a path in its own --out
+            blocked = grey_256_light_list(sequential_out, tiny_probes)
+            assert theirs["error"] == f"IsADirectoryError: [Errno 21] Is a directory: '{blocked}'"
+            ours = {**ours, "error": ours["error"].replace(str(workers_out), str(sequential_out))}
         assert {k: v for k, v in ours.items() if k not in TIMINGS} == {k: v for k, v in theirs.items()
                                                                         if k not in TIMINGS}
         if theirs["error"]:
-            assert theirs["count"] == 256 and "light count must be between 1 and 128" in theirs["error"]
+            assert not os.path.exists(grey_256_light_list(workers_out, tiny_probes)[:-len("json")] + "exr")
             continue
         assert exr_contents(workers_out / ours["exr"]) == exr_contents(sequential_out / theirs["exr"])
         if theirs["lights"]:

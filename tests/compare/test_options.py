@@ -16,7 +16,7 @@ from .conftest import COMPARE, REPO, SCENE, run_compare
 
 @pytest.fixture
 def probe(tmp_path):
-    return write_exr(tmp_path / "probe.exr", np.ones((4, 8, 3)))
+    return write_exr(tmp_path / "probe.exr", np.ones((16, 32, 3)))  # 512 pixels: room for the default 256 lamps
 
 
 def refused(capsys, argv):
@@ -54,7 +54,7 @@ def test_shadow_variants_are_hard_and_region_at_each_scale_widest_first(probe, t
 
 def test_default_probes_are_blenders_bundled_ones(tmp_path):
     for name in DEFAULT_PROBES:
-        write_exr(tmp_path / name, np.ones((4, 8, 3)))
+        write_exr(tmp_path / name, np.ones((16, 32, 3)))
     options = parse_options(["--out", str(tmp_path / "out")], default_probe_folder=str(tmp_path))
     assert options.hdri == [str(tmp_path / name) for name in DEFAULT_PROBES]
 
@@ -103,6 +103,106 @@ def test_a_file_that_is_not_a_probe_is_refused(capsys, tmp_path):
     assert line == f"compare: error: --hdri: {broken}: Blender cannot read it as an image"
 
 
+def with_one_pixel(value):
+    pixels = np.ones((8, 16, 3))
+    pixels[3, 5, 1] = value
+    return pixels
+
+
+@pytest.mark.parametrize("pixels, counts, problem", [
+    (np.zeros((8, 16, 3)), [4], "--hdri: {}: every pixel is black (0 or negative): there is no light to turn into "
+                                "lights"),
+    (np.full((8, 16, 3), -2.0), [4], "--hdri: {}: every pixel is black (0 or negative): there is no light to turn "
+                                     "into lights"),
+    (with_one_pixel(np.nan), [4], "--hdri: {}: 1 pixel(s) are NaN or infinite"),
+    (with_one_pixel(np.inf), [4], "--hdri: {}: 1 pixel(s) are NaN or infinite"),
+    (with_one_pixel(-np.inf), [4], "--hdri: {}: 1 pixel(s) are NaN or infinite"),
+    (np.ones((1, 1, 3)), [1], "--hdri: {}: 1x1 is not a 2:1 lat-long (equirectangular) image, which the lamps need"),
+    (np.ones((2, 1, 3)), [1], "--hdri: {}: 1x2 is not a 2:1 lat-long (equirectangular) image, which the lamps need"),
+    (np.ones((1, 2, 3)), [4], "--counts: {} is 2x1, too small for 4 lamps (at most 2, one a pixel)"),
+    (np.ones((8, 16, 3)), [4, 129], "--counts: {} is 16x8, too small for 129 lamps (at most 128, one a pixel)"),
+])
+def test_a_probe_the_lamps_cannot_use_is_refused_naming_it(capsys, tmp_path, pixels, counts, problem):
+    path = write_exr(tmp_path / "probe.exr", pixels)
+    line = refused(capsys, ["--hdri", path, "--counts", *map(str, counts), "--out", str(tmp_path / "out")])
+    assert line == "compare: error: " + problem.format(path)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_probe_with_a_pixel_for_each_lamp_is_taken(tmp_path):
+    path = write_exr(tmp_path / "probe.exr", np.ones((8, 16, 3)))
+    assert parse_options(["--hdri", path, "--counts", "128", "--out", str(tmp_path / "out")]).counts == [128]
+
+
+def test_a_probe_given_twice_under_any_name_is_refused(capsys, probe, tmp_path):
+    (tmp_path / "link.exr").symlink_to(probe)
+    os.link(probe, tmp_path / "hard.exr")
+    (tmp_path / "sub").mkdir()
+    spelled = str(tmp_path / "sub" / ".." / "probe.exr")
+    for second, problem in ((probe, f"{probe} is given twice"), (spelled, f"{probe} is given twice"),
+                            (str(tmp_path / "link.exr"), f"{tmp_path / 'link.exr'} is the same file as {probe}"),
+                            (str(tmp_path / "hard.exr"), f"{tmp_path / 'hard.exr'} is the same file as {probe}")):
+        line = refused(capsys, ["--hdri", probe, second, "--out", str(tmp_path / "out")])
+        assert line == f"compare: error: --hdri: {problem}"
+
+
+def test_a_folder_is_neither_a_probe_nor_a_scene(capsys, probe, tmp_path):
+    assert refused(capsys, ["--hdri", str(tmp_path), "--out", str(tmp_path / "out")]) == \
+        f"compare: error: --hdri: {tmp_path} is a folder, not an image file"
+    assert refused(capsys, ["--hdri", probe, "--scene", str(tmp_path), "--out", str(tmp_path / "out")]) == \
+        f"compare: error: --scene: {tmp_path} is a folder, not a .blend file"
+
+
+def course_scene_changed(path, change):
+    """A copy of the course scene at ``path`` with ``change(scene)`` made to it."""
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=SCENE, load_ui=False)
+    change(bpy.context.scene)
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    return str(path)
+
+
+def without_world(scene):
+    scene.world = None
+
+
+def without_environment_texture(scene):
+    nodes = scene.world.node_tree.nodes
+    nodes.remove(nodes["Probe"])
+
+
+def with_unlinked_probe(scene):
+    tree = scene.world.node_tree
+    tree.links.remove(tree.nodes["Background"].inputs["Color"].links[0])
+
+
+def with_a_dark_background(scene):
+    scene.world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.0
+
+
+@pytest.mark.parametrize("change, problem", [
+    (without_world, "the scene has no world with nodes to hold the probe"),
+    (without_environment_texture, "the world needs exactly one Environment Texture node (found 0)"),
+    (with_unlinked_probe, "World 'Probe' has no Environment Texture feeding a Background: Background 'Background' "
+                          "gets its color from a fixed value"),
+    (with_a_dark_background, "Background 'Background' has Strength 0: the world gives no light to turn into lamps"),
+])
+def test_a_scene_whose_world_cannot_light_the_lamps_is_refused(capsys, probe, tmp_path, change, problem):
+    scene = course_scene_changed(tmp_path / "scene.blend", change)
+    line = refused(capsys, ["--hdri", probe, "--scene", scene, "--out", str(tmp_path / "out")])
+    assert line == f"compare: error: --scene: {scene}: {problem}"
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_scene_that_is_not_a_blend_file_is_refused(capsys, probe, tmp_path):
+    scene = tmp_path / "text.exr"
+    scene.write_text("not a .blend file")
+    line = refused(capsys, ["--hdri", probe, "--scene", str(scene), "--out", str(tmp_path / "out")])
+    assert line == (f'compare: error: --scene: {scene}: Blender cannot open it (File format is not supported in '
+                    f'file "{scene}")')
+
+
 def test_an_unwritable_out_folder_is_refused(capsys, probe, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
@@ -123,6 +223,29 @@ def test_the_script_exits_with_one_line_before_rendering(tmp_path):
     missing = tmp_path / "missing.exr"
     assert result.stderr.strip().splitlines() == [f"compare: error: --hdri: no such file: {missing}"]
     assert not (tmp_path / "out").exists()
+
+
+def test_a_black_damaged_or_empty_input_is_one_line_before_anything_renders(tmp_path):
+    """One line on stderr, also where the image decoders print their own complaints about a damaged file."""
+    black = write_exr(tmp_path / "black.exr", np.zeros((8, 16, 3)))
+    write_exr(tmp_path / "noise.exr", np.random.default_rng(4).random((64, 128, 3)))
+    damaged = tmp_path / "damaged.exr"
+    damaged.write_bytes((tmp_path / "noise.exr").read_bytes()[:40000])  # the header and part of the pixels
+    empty = tmp_path / "empty.exr"
+    empty.write_bytes(b"")
+    text = tmp_path / "text.exr"
+    text.write_text("not a .blend file")
+    for arguments, problem in (
+            (["--hdri", black], f"--hdri: {black}: every pixel is black (0 or negative): there is no light to turn "
+                                "into lights"),
+            (["--hdri", damaged], f"--hdri: {damaged}: Blender cannot read it as an image"),
+            (["--hdri", empty], f"--hdri: {empty}: Blender cannot read it as an image"),
+            (["--hdri", write_exr(tmp_path / "grey.exr", np.ones((16, 32, 3))), "--scene", text],
+             f'--scene: {text}: Blender cannot open it (File format is not supported in file "{text}")')):
+        result = run_compare(*arguments, "--counts", 4, "--out", tmp_path / "out", timeout=60)
+        assert result.returncode == 2
+        assert result.stderr.strip().splitlines() == [f"compare: error: {problem}"]
+        assert not (tmp_path / "out").exists()
 
 
 def test_help_explains_both_ways_to_run_and_the_full_quality_command():

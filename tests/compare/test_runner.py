@@ -16,6 +16,7 @@ from addon.core.irradiance import ProbeIrradiance, irradiance_error
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
 from addon.core.light_list import light_set_from_document
+from addon.comparison.model import Variant, new_entry, output_stem, probe_labels, probe_names
 from tests.exr_files import write_exr
 
 from .conftest import BLENDERS_PYTHON_LACKS, COMPARE, REPO, SCENE, run_compare, run_without
@@ -49,15 +50,27 @@ def first_run(small_probes, tmp_path_factory):
     return out, result, load(out)
 
 
+def blocked_light_lists(out, probes, probe, count):
+    """Folders where ``probe``'s light lists of ``count`` hard-shadowed lamps go (one per split), so that
+    those renders fail as no check before the run can foresee; their paths."""
+    label = probe_labels(probes)[probe]
+    paths = [os.path.join(out, output_stem(Variant(probe, "CYCLES", "lamps", count, 4, split, False, "hard", None,
+                                                   "world"), label) + ".json") for split in SPLITS]
+    for path in paths:
+        os.makedirs(path)
+    return paths
+
+
 @pytest.fixture(scope="module")
 def second_run(first_run, small_probes, tmp_path_factory):
-    """The same command with a third probe of 4 x 2 pixels, too small for 16 lamps."""
+    """The same command with a third probe whose 16-lamp renders fail: folders stand where their light lists go."""
     out, _, _ = first_run
-    tiny_probe = write_exr(tmp_path_factory.mktemp("probe") / "tiny.exr", np.full((2, 4, 3), 0.5))
+    tiny_probe = write_exr(tmp_path_factory.mktemp("probe") / "tiny.exr", np.full((4, 8, 3), 0.5))
+    blocked = blocked_light_lists(out, [*small_probes, tiny_probe], tiny_probe, 16)
     before = {name: os.path.getmtime(os.path.join(out, name))
               for name in (e["exr"] for e in load(out)["renders"])}
     result = run_compare("--hdri", *small_probes, tiny_probe, "--out", out, *TINY)
-    return out, result, load(out), before, tiny_probe
+    return out, result, load(out), before, tiny_probe, blocked
 
 
 def test_every_variant_is_rendered_timed_and_measured(first_run, small_probes):
@@ -165,7 +178,7 @@ def test_every_probe_has_one_exposure_and_its_region_overlays(first_run, small_p
 
 
 def test_a_second_run_renders_only_what_is_missing_and_records_a_failure(second_run, first_run):
-    out, result, document, before, tiny_probe = second_run
+    out, result, document, before, tiny_probe, blocked = second_run
     assert result.returncode == 1, result.stderr
     assert "8 of 24 renders to make" in result.stderr
     assert all("tiny.exr" in line for line in progress_lines(result))
@@ -176,16 +189,16 @@ def test_a_second_run_renders_only_what_is_missing_and_records_a_failure(second_
         if identity(entry) in first:
             assert entry["render_seconds"] == first[identity(entry)]
     tiny = {(e["split"], e["count"]): e for e in document["renders"] if e["probe"] == tiny_probe}
-    for split in SPLITS:
+    for split, path in zip(SPLITS, blocked):
         failed = tiny[(split, 16)]
-        assert "light count must be between 1 and 8" in failed["error"]
+        assert failed["error"] == f"IsADirectoryError: [Errno 21] Is a directory: '{path}'"
         assert failed["exr"] is None and failed["rmse"] is None
         assert tiny[(split, 4)]["error"] is None and tiny[(split, 4)]["rmse"] is not None
     assert "2 render(s) failed" in result.stderr
 
 
 def test_a_third_run_retries_only_the_failure(second_run, small_probes):
-    out, _, _, _, tiny_probe = second_run
+    out, _, _, _, tiny_probe, _ = second_run
     result = run_compare("--hdri", *small_probes, tiny_probe, "--out", out, *TINY)
     assert result.returncode == 1
     assert "2 of 24 renders to make" in result.stderr
@@ -224,7 +237,7 @@ window.addEventListener("load", () => {
 
 
 def test_the_page_shows_every_image_table_and_failure_in_chromium(second_run, tmp_path):
-    out, _, document, _, _ = second_run
+    out, _, document, _, _, _ = second_run
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
         if os.environ.get("CI"):
@@ -256,7 +269,7 @@ def test_the_page_shows_every_image_table_and_failure_in_chromium(second_run, tm
     assert report["images"] == expected_images
     assert report["rows"] == [sum(e["probe"] == p["path"] for e in renders) for p in document["probes"]]
     assert report["emptyCells"] == 0
-    assert any("light count must be between 1 and 8" in text for text in report["failures"])
+    assert any("Is a directory" in text for text in report["failures"])
     # world and two kinds of lamps: whole and trimmed error against N and against time, render time against
     # N; the two kinds' irradiance error, RMS and max, against N
     assert report["plots"] == (12 + 3 + 4) * len(document["probes"])
@@ -370,8 +383,6 @@ def test_shadow_variants_are_rows_of_their_own_and_resume(tmp_path):
 
 
 def test_labels_and_names_tell_probes_with_one_file_name_apart():
-    from addon.comparison.model import probe_labels, probe_names
-
     probes = ["/x/a/probes/sky.hdr", "/x/b/probes/sky.hdr", "/x/world/forest.exr", "/z/p/sky.exr", "/z/p/sky.hdr",
               "/y/Sky/sun.exr", "/y/sky/sun.exr"]
     names = probe_names(probes)
@@ -385,7 +396,6 @@ def test_labels_and_names_tell_probes_with_one_file_name_apart():
 
 def test_a_render_that_two_probes_shared_is_made_again(tmp_path):
     pytest.importorskip("bpy")
-    from addon.comparison.model import Variant
     from addon.comparison.runner import Results
 
     shared = os.path.join("renders", "probes-sky", "reference-s0004.exr")
@@ -503,7 +513,6 @@ def test_a_render_with_nan_pixels_is_a_failure_not_a_nan_in_results_json(tmp_pat
     pytest.importorskip("bpy")
     import io
 
-    from addon.comparison.model import Variant, new_entry
     from addon.comparison.runner import finish_probe
 
     probe = write_exr(tmp_path / "probe.exr", np.full((8, 16, 3), 0.5))
