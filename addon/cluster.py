@@ -316,7 +316,8 @@ def _write_copy(path, sha256, data):
 
 def run_tasks(client, jobs, submit, finished):
     """Submit ``submit(job)`` for each job, a few per worker ahead of the results, and call
-    ``finished(job, future)`` as each task ends, in the order they end."""
+    ``finished(job, future)`` as each task ends, in the order they end. ``submit`` returns None for a
+    job that needs no task (one it has finished itself: an input it could not read)."""
     import distributed
 
     pending = list(jobs)
@@ -329,6 +330,8 @@ def run_tasks(client, jobs, submit, finished):
         while pending and running.count() < ahead:
             job = pending.pop()
             future = submit(job)
+            if future is None:
+                continue
             jobs_of[future.key] = job
             running.add(future)
 
