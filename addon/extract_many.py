@@ -2,7 +2,7 @@
 
 Every ``.exr``, ``.hdr`` and ``.pic`` file under FOLDER is a probe. Its light list goes to DIR under
 the same relative path (``sky/noon.exr`` -> ``DIR/sky/noon.json``, with ``noon-regions.png`` for
---overlay; two probes that differ only in their suffix keep it: ``noon-exr.json``). ``DIR/summary.json``
+--overlay), renamed only where that name would be another's (``output_stems``). ``DIR/summary.json``
 is the ledger, rewritten whole after every probe, with ``DIR/summary.csv`` beside it: a probe whose
 entry has the same source hash and settings, and whose outputs are there, is skipped, so an
 interrupted run resumes and a second run does nothing. A probe that cannot be read as one is listed
@@ -11,14 +11,17 @@ change). With --workers or --scheduler every probe is a Dask task that gets the 
 the cluster; the client alone writes DIR.
 """
 
+import collections
 import contextlib
 import csv
 import dataclasses
 import io
+import itertools
 import os
 import socket
 import sys
 import time
+import unicodedata
 
 from . import cluster
 from .arguments import OneLineParser, positive_int
@@ -32,13 +35,19 @@ from .core.png import png_bytes
 from .core.probe import ProbeError
 from .core.probe_file import file_sha256
 from .extract import add_extraction_options
-from .ledger import Ledger, LedgerError
+from .ledger import LOCK_NAME, Ledger, LedgerError
 
 PROG = "python -m addon extract-many"
 HELP = "a light list for every probe under a folder, resumably, on a Dask cluster if asked"
 
-PROBE_SUFFIXES = (".exr", ".hdr", ".pic")
+PROBE_SUFFIXES = (".exr", ".hdr", ".pic")  # all four characters long: a name's last four tell
 SUMMARY_JSON, SUMMARY_CSV = "summary.json", "summary.csv"
+RUN_FILES = (SUMMARY_JSON, SUMMARY_CSV, LOCK_NAME)  # at the top of DIR: no output may take their names
+OVERLAY_SUFFIX = "-regions.png"
+# Every name an output may end in. None is a probe suffix (so DIR inside FOLDER holds no probe of ours),
+# and none ends another, so that two different stems never give one output name.
+OUTPUT_SUFFIXES = tuple(light_format.suffixes[0] for light_format in FORMATS.values()) + (OVERLAY_SUFFIX,)
+RENAMED_FOLDER = "-folder"  # appended to a top folder of probes that has a run file's name
 LEDGER_FORMAT = "median-cut-lights-library"
 CSV_COLUMNS = ("probe", "status", "width", "height", "lights", "irradiance_error_rms", "irradiance_error_max",
                "total_irradiance", "total_r", "total_g", "total_b", "seconds", "output", "overlay", "sha256", "error")
@@ -97,14 +106,52 @@ def find_probes(folder):
     return sorted(found)
 
 
+def name_key(name):
+    """What a file system that ignores case and Unicode normalization (macOS's, Windows') sees of ``name``:
+    two names of one key may be one file (canonical caseless matching, the Unicode Standard's section 3.13)."""
+    return unicodedata.normalize("NFD", unicodedata.normalize("NFD", name).casefold())
+
+
+RUN_FILE_KEYS = frozenset(name_key(name) for name in RUN_FILES)
+
+
 def output_stems(probes):
-    """{probe: its outputs' path in DIR without suffix}: the probe's relative path less its suffix, or with
-    the suffix kept ("noon-exr") where that would be another probe's too (ignoring case, as some file
-    systems do), or a summary file's."""
-    stems = {probe: os.path.splitext(probe)[0] for probe in probes}
-    taken = [stem.lower() for stem in stems.values()] + [os.path.splitext(SUMMARY_JSON)[0]]
-    return {probe: stem if taken.count(stem.lower()) == 1 else f"{stem}-{os.path.splitext(probe)[1][1:]}"
-            for probe, stem in stems.items()}
+    """{probe: the path of its outputs in DIR, less their suffix}, no two of which can name one file, even
+    where case is ignored: the probe's relative path less its suffix (``sky/noon``) where no other probe's
+    outputs, folder of outputs or run file (summary.json…) would share a name with its outputs; else the
+    first free one of ``sky/noon-exr``, ``sky/noon-exr-2``, ``sky/noon-exr-3`` … in the probes' order. A
+    top folder named as a run file (``summary.json/x.hdr``) becomes ``summary.json-folder``. Every suffix
+    of OUTPUT_SUFFIXES is reserved for each stem, so a probe's stem is the same for every --format and
+    --overlay."""
+    plain = {probe: plain_stem(probe) for probe in sorted(probes)}
+    taken = set(RUN_FILE_KEYS)
+    for stem in plain.values():
+        folders = stem.split("/")[:-1]
+        taken.update(name_key("/".join(folders[:end])) for end in range(1, len(folders) + 1))
+    uses = collections.Counter(key for stem in plain.values() for key in output_keys(stem))
+    stems = {probe: stem for probe, stem in plain.items()
+             if not output_keys(stem) & taken and all(uses[key] == 1 for key in output_keys(stem))}
+    for stem in stems.values():
+        taken |= output_keys(stem)
+    for probe in plain:
+        if probe not in stems:
+            first = f"{plain[probe]}-{probe[-3:]}"
+            stems[probe] = next(stem for stem in itertools.chain([first], (f"{first}-{n}" for n in itertools.count(2)))
+                                if not output_keys(stem) & taken)
+            taken |= output_keys(stems[probe])
+    return {probe: stems[probe] for probe in probes}
+
+
+def plain_stem(probe):
+    """The probe's relative path less its suffix, its top folder renamed where it has a run file's name."""
+    *folders, name = probe.split("/")
+    if folders and name_key(folders[0]) in RUN_FILE_KEYS:
+        folders[0] += RENAMED_FOLDER
+    return "/".join([*folders, name[:-4]])
+
+
+def output_keys(stem):
+    return {name_key(stem + suffix) for suffix in OUTPUT_SUFFIXES}
 
 
 def settings_of(arguments):
@@ -276,7 +323,7 @@ def store(out, stem, suffix, light_format, result):
     os.makedirs(os.path.dirname(os.path.join(out, lights)), exist_ok=True)
     overlay = None
     if result["overlay"] is not None:
-        overlay = stem + "-regions.png"
+        overlay = stem + OVERLAY_SUFFIX
         write_bytes_atomically(os.path.join(out, overlay), result["overlay"])
     write_light_list(os.path.join(out, lights), document, light_format)
     seconds = result["seconds"]
