@@ -174,14 +174,12 @@ class Inputs:
         self.client = client
         self.held = {}  # path: [future, sha256, users]
 
-    def use(self, path, sha256=None):
-        """(file name, sha256, future of its bytes) for one more task that reads ``path``."""
+    def use(self, path):
+        """(file name, sha256 of the bytes read, future of them) for one more task that reads ``path``."""
         if path not in self.held:
             with open(path, "rb") as stream:
                 data = stream.read()
             digest = hashlib.sha256(data).hexdigest()
-            if sha256 is not None and digest != sha256:
-                raise OSError(f"{path} changed while this run was using it")
             key = f"input-{os.path.basename(path)}-{digest[:12]}-{secrets.token_hex(4)}"
             future = self.client.submit(_held, data, key=key, pure=False)
             self.held[path] = [future, digest, 0]

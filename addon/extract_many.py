@@ -1,14 +1,16 @@
 """``python -m addon extract-many FOLDER -n 64 --out DIR``: a light list for every probe of a library.
 
-Every ``.exr``, ``.hdr`` and ``.pic`` file under FOLDER is a probe. Its light list goes to DIR under
-the same relative path (``sky/noon.exr`` -> ``DIR/sky/noon.json``, with ``noon-regions.png`` for
---overlay), renamed only where that name would be another's (``output_stems``). ``DIR/summary.json``
-is the ledger, rewritten whole after every probe, with ``DIR/summary.csv`` beside it: a probe whose
-entry has the same source hash and settings, and whose outputs are there, is skipped, so an
-interrupted run resumes and a second run does nothing. A probe that cannot be read as one is listed
-there and at the end, and the others go on (it is tried again only when the file or the settings
-change). With --workers or --scheduler every probe is a Dask task that gets the file's bytes from
-the cluster; the client alone writes DIR.
+Every ``.exr``, ``.hdr`` and ``.pic`` file under FOLDER is a probe (DIR, where it lies inside FOLDER, is
+not searched). Its light list goes to DIR under the same relative path (``sky/noon.exr`` ->
+``DIR/sky/noon.json``, with ``noon-regions.png`` for --overlay), renamed only where that name would be
+another's (``output_stems``). ``DIR/summary.json`` is the ledger, rewritten whole after every probe, with
+``DIR/summary.csv`` beside it: a probe whose entry has the same source hash and settings, and whose
+outputs are there, is skipped, so an interrupted run resumes and a second run does nothing. What the
+ledger says an earlier run wrote for a probe that is gone, or under another name or format, is removed,
+so the summary describes what DIR holds. A probe that cannot be read as one is listed there and at the
+end, and the others go on (it is tried again only when the file or the settings change). With
+--workers or --scheduler every probe is a Dask task that gets the file's bytes from the cluster; the
+client alone writes DIR.
 """
 
 import collections
@@ -17,9 +19,13 @@ import csv
 import dataclasses
 import io
 import itertools
+import logging
 import os
+import signal
 import socket
+import stat
 import sys
+import threading
 import time
 import unicodedata
 
@@ -51,10 +57,15 @@ RENAMED_FOLDER = "-folder"  # appended to a top folder of probes that has a run 
 LEDGER_FORMAT = "median-cut-lights-library"
 CSV_COLUMNS = ("probe", "status", "width", "height", "lights", "irradiance_error_rms", "irradiance_error_max",
                "total_irradiance", "total_r", "total_g", "total_b", "seconds", "output", "overlay", "sha256", "error")
+INTERRUPTED = 130  # the exit status of a run stopped by Ctrl+C, as a shell gives it
 
 
 class LibraryError(Exception):
     """FOLDER cannot be used as asked; the message is the whole line shown (exit 2)."""
+
+
+class OutputError(Exception):
+    """One probe's output cannot be written; the message names the file (the probe is tried again next run)."""
 
 
 def build_parser(prog=PROG):
@@ -96,14 +107,25 @@ def format_problem(key):
     return f"--format {key}: {reason}" if reason else None
 
 
-def find_probes(folder):
-    """The probe files under ``folder``, as sorted relative paths with "/" between folders."""
+def find_probes(folder, out):
+    """The probe files under ``folder``, as sorted relative paths with "/" between folders; the folder
+    ``out`` (DIR, which exists), where it lies below ``folder``, is not searched."""
+    skipped = os.stat(out)
     found = []
     for parent, folders, names in os.walk(folder):
-        folders.sort()
+        folders[:] = [name for name in folders if not same_file(os.path.join(parent, name), skipped)]
         found += [os.path.relpath(os.path.join(parent, name), folder).replace(os.sep, "/") for name in names
-                  if name.lower().endswith(PROBE_SUFFIXES)]
+                  if name[-4:].lower() in PROBE_SUFFIXES]
     return sorted(found)
+
+
+def same_file(path, found):
+    """Whether ``path`` is the file or folder of os.stat result ``found``."""
+    try:
+        here = os.stat(path)
+    except OSError:
+        return False
+    return (here.st_dev, here.st_ino) == (found.st_dev, found.st_ino)
 
 
 def name_key(name):
@@ -154,6 +176,13 @@ def output_keys(stem):
     return {name_key(stem + suffix) for suffix in OUTPUT_SUFFIXES}
 
 
+def output_names(stems, light_format, overlay):
+    """{probe: {"lights": its light list's name in DIR, "overlay": its overlay's, or None}}."""
+    suffix = FORMATS[light_format].suffixes[0]
+    return {probe: {"lights": stem + suffix, "overlay": stem + OVERLAY_SUFFIX if overlay else None}
+            for probe, stem in stems.items()}
+
+
 def settings_of(arguments):
     """What an output depends on besides its probe: a probe is made again when any of it changes."""
     settings = dataclasses.asdict(ExtractionOptions.of(arguments))
@@ -162,9 +191,16 @@ def settings_of(arguments):
     return settings
 
 
+ENTRY_TYPES = {"probe": (str,), "sha256": (str, type(None)), "settings": (dict,), "lights": (str, type(None)),
+               "overlay": (str, type(None)), "error": (str, type(None)), "bad_probe": (bool,)}
+
+
 def is_summary(document):
     return (isinstance(document, dict) and document.get("format") == LEDGER_FORMAT
-            and isinstance(document.get("probes"), list))
+            and isinstance(document.get("probes"), list)
+            and all(isinstance(entry, dict) and entry.keys() >= new_entry("", "", None, {}).keys()
+                    and all(isinstance(entry[name], types) for name, types in ENTRY_TYPES.items())
+                    for entry in document["probes"]))
 
 
 class Library:
@@ -174,16 +210,43 @@ class Library:
         self.out, self.folder, self.settings = out, folder, settings
         self.ledger = Ledger(out, SUMMARY_JSON, "extract-many run")
         self.path = self.ledger.path
-        self.entries = {}  # probe (relative path): entry
+        self.earlier = []  # the entries an earlier run left, whatever they are of
+        self.earlier_folder = None  # the FOLDER they are of
+        self.entries = {}  # probe (relative path): entry, of the files DIR holds
 
     def load(self, force):
-        previous = self.ledger.earlier(force, is_summary, "a summary of extract-many")
+        """Read the earlier run's entries; with ``force`` none is trusted, but what they list is still ours to
+        remove, where the ledger is one of ours."""
+        try:
+            previous = self.ledger.earlier(False, is_summary, "a summary of extract-many")
+        except LedgerError:
+            if force:
+                return
+            raise
         if previous is None:
             return
-        if previous.get("folder") != self.folder:
+        if previous.get("folder") != self.folder and not force:
             raise LedgerError(f"{self.out} holds the light lists of {previous.get('folder')}; choose another --out "
                               "or pass --force")
-        self.entries = {entry["probe"]: entry for entry in previous["probes"]}
+        self.earlier, self.earlier_folder = previous["probes"], previous.get("folder")
+
+    def settle(self, probes, names):
+        """Keep the earlier entries whose files are among the ones this run gives their probe (``names``:
+        output_names); remove the files of the others (a probe gone, renamed, of another format or FOLDER, or
+        one file listed twice), so that the summary, rewritten at once, lists what DIR holds."""
+        uses = collections.Counter(name_key(name) for entry in self.earlier for name in files_of(entry))
+        stale = []
+        for entry in self.earlier:
+            probe, files = entry["probe"], files_of(entry)
+            if (self.earlier_folder == self.folder and probe in names and probe not in self.entries
+                    and set(files) <= set(names[probe].values()) and all(uses[name_key(name)] == 1 for name in files)):
+                self.entries[probe] = entry
+            else:
+                stale.append(entry)
+        for entry in stale:
+            remove_outputs(self.out, files_of(entry))
+        if stale:
+            self.write(probes)
 
     def done(self, probe, sha256):
         """Whether ``probe``'s entry is of this file and these settings, with its outputs there; a bad probe
@@ -193,20 +256,28 @@ class Library:
             return False
         if entry["error"] is not None:
             return entry["bad_probe"]
-        return all(os.path.isfile(os.path.join(self.out, entry[name])) for name in ("lights", "overlay")
-                   if entry[name])
+        return all(os.path.isfile(os.path.join(self.out, name)) for name in files_of(entry))
 
     def record(self, entry, probes):
         """Keep ``entry`` and rewrite both summaries, listing the probes of ``probes`` in their order."""
         self.entries[entry["probe"]] = entry
+        self.write(probes)
+
+    def write(self, probes):
         entries = [self.entries[probe] for probe in probes if probe in self.entries]
-        self.ledger.write({"format": LEDGER_FORMAT, "version": 1, "folder": self.folder, "settings": self.settings,
-                           "probes": entries})
         table = io.StringIO()
         writer = csv.writer(table, lineterminator="\n")
         writer.writerow(CSV_COLUMNS)
         writer.writerows(csv_row(entry) for entry in entries)
-        write_bytes_atomically(os.path.join(self.out, SUMMARY_CSV), table.getvalue().encode())
+        with writing_into(self.out):
+            self.ledger.write({"format": LEDGER_FORMAT, "version": 1, "folder": self.folder,
+                               "settings": self.settings, "probes": entries})
+            write_bytes_atomically(os.path.join(self.out, SUMMARY_CSV),
+                                   table.getvalue().encode(errors="surrogateescape"))  # a name's bytes, as they are
+
+
+def files_of(entry):
+    return [entry[name] for name in ("lights", "overlay") if entry[name]]
 
 
 def csv_row(entry):
@@ -217,6 +288,28 @@ def csv_row(entry):
     return [entry["probe"], status, entry["width"], entry["height"], entry["count"], error.get("rms"),
             error.get("max"), entry["total_irradiance"], *total, entry["seconds"], entry["lights"], entry["overlay"],
             entry["sha256"], entry["error"]]
+
+
+def probe_sha256(path):
+    """(the sha256 of the probe file at ``path``, None), or (None, why it cannot be read, naming it)."""
+    try:
+        path.encode()
+    except UnicodeEncodeError:  # bytes that are not UTF-8, which os.fsdecode gave as surrogates
+        return None, (f"{path}: its path is not valid UTF-8, which the image libraries and Dask cannot take; "
+                      "rename it")
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return None, f"{path}: not a regular file"
+        return file_sha256(path), None
+    except FileNotFoundError:
+        return None, f"{path}: no such file" + (" (a broken symbolic link)" if os.path.islink(path) else "")
+    except OSError as error:
+        return None, f"{path}: cannot be read ({error.strerror or error})"
+
+
+def naming(path, failure):
+    """``failure``, a probe's one-line reason, beginning with the probe's path."""
+    return failure if failure.startswith(f"{path}: ") else f"{path}: {failure}"
 
 
 def extract_probe(read_path, recorded_path, sha256, settings):
@@ -252,58 +345,104 @@ def new_entry(probe, path, sha256, settings):
             "error": None, "bad_probe": False}
 
 
+@dataclasses.dataclass
+class Progress:
+    """How far a run got, for the line that ends an interrupted one."""
+    probes: list = None
+    remaining: set = None  # the probes still to extract, once known
+
+    def interrupted_line(self):
+        if self.remaining is None:
+            return "interrupted while listing the probes; run again to go on"
+        return (f"interrupted: {len(self.probes) - len(self.remaining)} of {len(self.probes)} probes done; run again "
+                "to go on")
+
+
 def run(arguments, stream=sys.stderr):
-    """Extract every probe under FOLDER that is not done yet; 0 when every probe has its light list, else 1.
-    LibraryError for a FOLDER that cannot be used, LedgerError for a DIR, ClusterError for a cluster."""
+    """Extract every probe under FOLDER that is not done yet; 0 when every probe has its light list, else 1,
+    and INTERRUPTED after Ctrl+C, with the ledger whole. LibraryError for a FOLDER that cannot be used,
+    LedgerError for a DIR, ClusterError for a cluster."""
     folder, out = os.path.abspath(arguments.folder), os.path.abspath(arguments.out)
     if not os.path.isdir(folder):
         raise LibraryError(f"{arguments.folder}: no such folder")
+    for name in RUN_FILES:
+        if os.path.isdir(os.path.join(out, name)):
+            raise LedgerError(f"--out: {os.path.join(out, name)} is a folder, not the file extract-many keeps there; "
+                              "choose another --out")
     library = Library(out, folder, settings_of(arguments))
+    progress = Progress()
     try:
-        with library.ledger.held():
-            return run_in_locked_folder(arguments, library, stream)
+        with contextlib.ExitStack() as stack:
+            with writing_into(out):
+                stack.enter_context(library.ledger.held())
+            return run_in_locked_folder(arguments, library, progress, stream)
+    except KeyboardInterrupt:
+        print(progress.interrupted_line(), file=stream)
+        return INTERRUPTED
+
+
+@contextlib.contextmanager
+def writing_into(out):
+    """DIR's own trouble (the folder, its lock, the summaries, removing stale outputs) as one LedgerError."""
+    try:
+        yield
     except OSError as error:
         raise LedgerError(f"--out: cannot write to {out} ({error.strerror or error})") from None
 
 
-def run_in_locked_folder(arguments, library, stream):
+def run_in_locked_folder(arguments, library, progress, stream):
     folder, out, settings = library.folder, library.out, library.settings
     library.load(arguments.force)
-    probes = find_probes(folder)
+    probes = progress.probes = find_probes(folder, out)
+    names = output_names(output_stems(probes), arguments.format, arguments.overlay)
+    with interrupt_deferred():
+        library.settle(probes, names)
     if not probes:
         print(f"no probes ({', '.join(PROBE_SUFFIXES)} files) under {folder}", file=stream)
         return 1
-    stems = output_stems(probes)
-    hashes = {probe: file_sha256(os.path.join(folder, probe)) for probe in probes}
-    todo = [probe for probe in probes if arguments.force or not library.done(probe, hashes[probe])]
+    scans = {probe: probe_sha256(os.path.join(folder, probe)) for probe in probes}
+    todo = [probe for probe in probes if arguments.force or not library.done(probe, scans[probe][0])]
+    progress.remaining = set(todo)
     print(f"{len(todo)} of {len(probes)} probes to extract under {folder} ({len(probes) - len(todo)} done already "
           f"in {library.path})", file=stream, flush=True)
-    suffix = FORMATS[arguments.format].suffixes[0]
 
-    def finished(probe, result):
-        entry = new_entry(probe, os.path.join(folder, probe), hashes[probe], settings)
-        if "failure" in result:
-            entry.update(error=result["failure"], bad_probe=result.get("bad_probe", True))
-            remove_outputs(out, library.entries.get(probe))
-        else:
-            entry.update(store(out, stems[probe], suffix, arguments.format, result))
-            if result["warning"]:
+    def finished(probe, result, sha256):
+        """Write what ``probe`` made (``result``, from the bytes of ``sha256``) and its entry, Ctrl+C held back."""
+        with interrupt_deferred():
+            path = os.path.join(folder, probe)
+            earlier = library.entries.get(probe)
+            entry = new_entry(probe, path, sha256, settings)
+            if "failure" not in result:
+                try:
+                    entry.update(store(out, names[probe], arguments.format, result))
+                except OutputError as error:
+                    result = {"failure": str(error), "bad_probe": False}
+            if "failure" in result:
+                entry.update(error=naming(path, result["failure"]), bad_probe=result.get("bad_probe", True))
+                remove_outputs(out, files_of(earlier) if earlier else [])
+            elif result["warning"]:
                 bar.write(f"warning: {probe}: {result['warning']}", file=stream)
-        library.record(entry, probes)
-        bar.set_postfix_str(probe, refresh=False)
-        bar.update()
+            library.record(entry, probes)
+            progress.remaining.discard(probe)
+            bar.set_postfix_str(probe, refresh=False)
+            bar.update()
 
-    on_cluster = todo and (arguments.workers or arguments.scheduler)
+    unreadable = [probe for probe in todo if scans[probe][0] is None]
+    readable = [probe for probe in todo if scans[probe][0] is not None]
+    hashes = {probe: sha256 for probe, (sha256, _) in scans.items()}
+    on_cluster = readable and (arguments.workers or arguments.scheduler)
     with cluster_of(arguments, stream) if on_cluster else contextlib.nullcontext() as client:
         from tqdm import tqdm
 
         start = time.perf_counter()
         bar = tqdm(total=len(todo), unit="probe", file=stream, dynamic_ncols=True, disable=not todo)
         try:
+            for probe in unreadable:
+                finished(probe, {"failure": scans[probe][1]}, None)
             if client is None:
-                extract_here(todo, folder, hashes, settings, finished)
+                extract_here(readable, folder, hashes, settings, finished)
             else:
-                extract_on_cluster(client, todo, folder, hashes, settings, finished)
+                extract_on_cluster(client, readable, folder, settings, finished)
         finally:
             bar.close()
         seconds = time.perf_counter() - start
@@ -316,48 +455,116 @@ def run_in_locked_folder(arguments, library, stream):
     return 1 if bad else 0
 
 
-def store(out, stem, suffix, light_format, result):
-    """Write a probe's light list (and overlay) into DIR; the entry's fields that describe them."""
+@contextlib.contextmanager
+def interrupt_deferred():
+    """Ctrl+C held back while a probe's files and the summaries are written, so that none is left half
+    written, behind the ledger, or as a temporary file; it takes effect when they are."""
+    caught = []
+    with ctrl_c_handled_by(lambda number, frame: caught.append(number)) as previous:
+        yield
+    if caught and callable(previous):
+        previous(signal.SIGINT, None)
+
+
+@contextlib.contextmanager
+def ctrl_c_handled_by(handler):
+    """SIGINT handled by ``handler`` in the block; the handler it replaced, or None where this is not the
+    main thread (the only one that may handle signals: nothing changes there)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield None
+        return
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield previous
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def store(out, names, light_format, result):
+    """Write a probe's light list (and overlay) into DIR under ``names`` (output_names'); the entry's fields
+    that describe them. OutputError, with what it wrote removed, where DIR refuses one."""
     document = result["document"]
-    lights = stem + suffix
-    os.makedirs(os.path.dirname(os.path.join(out, lights)), exist_ok=True)
-    overlay = None
-    if result["overlay"] is not None:
-        overlay = stem + OVERLAY_SUFFIX
-        write_bytes_atomically(os.path.join(out, overlay), result["overlay"])
-    write_light_list(os.path.join(out, lights), document, light_format)
+    written = []
+    path = os.path.dirname(os.path.join(out, names["lights"]))
+    try:
+        os.makedirs(path, exist_ok=True)
+        if result["overlay"] is not None:
+            path = os.path.join(out, names["overlay"])
+            write_bytes_atomically(path, result["overlay"])
+            written.append(names["overlay"])
+        path = os.path.join(out, names["lights"])
+        write_light_list(path, document, light_format)
+    except OSError as error:
+        remove_outputs(out, written)
+        raise OutputError(f"cannot write {path} ({error.strerror or error})") from None
     seconds = result["seconds"]
-    return {"lights": lights, "overlay": overlay, "width": document["source"]["width"],
+    return {"lights": names["lights"], "overlay": names["overlay"], "width": document["source"]["width"],
             "height": document["source"]["height"], "count": document["count"],
             "irradiance_error": document["irradiance_error"], "total_rgb": document["total_rgb"],
             "total_irradiance": float(luminance(document["total_rgb"])), "seconds": round(seconds["total"], 4),
             "read_seconds": round(seconds["read"], 4), "extract_seconds": round(seconds["extract"], 4)}
 
 
-def remove_outputs(out, entry):
-    """Remove what an earlier run wrote for a probe that now fails: DIR lists no light list of another file."""
-    for name in ("lights", "overlay"):
-        if entry and entry.get(name) and os.path.isfile(os.path.join(out, entry[name])):
-            os.remove(os.path.join(out, entry[name]))
+def remove_outputs(out, names):
+    """Remove the files ``names`` (relative to DIR) that an entry says this tool wrote, and the folders that
+    leaves empty. Only a name of an output's kind, inside DIR, is touched: a ledger may have been edited."""
+    with writing_into(out):
+        for name in names:
+            remove_output(out, name)
+
+
+def remove_output(out, name):
+    parts = os.path.normpath(name).split(os.sep)
+    if os.path.isabs(name) or ".." in parts or not name.endswith(OUTPUT_SUFFIXES):
+        return
+    path = os.path.join(out, name)
+    if os.path.isdir(path) and not os.path.islink(path):
+        return
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(path)
+    for end in range(len(parts) - 1, 0, -1):
+        try:
+            os.rmdir(os.path.join(out, *parts[:end]))
+        except OSError:  # not empty, or gone
+            break
 
 
 def extract_here(todo, folder, hashes, settings, finished):
     """Each probe of ``todo`` in turn, in this process."""
     for probe in todo:
         path = os.path.join(folder, probe)
+        finished(probe, *extract_file(path, hashes[probe], settings))
+
+
+def extract_file(path, sha256, settings):
+    """(``extract_probe``'s result or {"failure": why}, the sha256 of the bytes it came from): the file is
+    hashed again after it was read, and read once more where it changed since it was hashed, so that an entry
+    never pairs one file's hash with another's lights."""
+    for _ in range(2):
         try:
-            result = extract_probe(path, path, hashes[probe], settings)
+            result = extract_probe(path, path, sha256, settings)
         except ProbeError as error:
             result = {"failure": str(error)}
         except Exception as error:  # one probe's trouble must not cost the others
             result = {"failure": f"{type(error).__name__}: {error}", "bad_probe": False}
-        finished(probe, result)
+        now, why = probe_sha256(path)
+        if now == sha256:
+            return result, sha256
+        if now is None:
+            return {"failure": why}, None
+        sha256 = now
+    return {"failure": "changed while it was being read; run again to extract it", "bad_probe": False}, None
 
 
 @contextlib.contextmanager
 def cluster_of(arguments, stream):
-    """The Dask client of --workers or --scheduler, its workers checked to run this client's code."""
-    with cluster.connected(arguments.workers, arguments.scheduler) as client:
+    """The Dask client of --workers or --scheduler, its workers checked to run this client's code. A local
+    cluster's worker processes are started with Ctrl+C ignored, which they keep: Ctrl+C stops this client,
+    which closes them, and none of them prints a traceback (a Ctrl+C while they start is lost)."""
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(interrupts_kept_quiet())
+        with ctrl_c_handled_by(signal.SIG_IGN):
+            client = stack.enter_context(cluster.connected(arguments.workers, arguments.scheduler))
         found = cluster.identities(client, cluster.worker_basics)
         cluster.require_one(found, "code", "add-on code", cluster.code_version(),
                             "start every worker and this client from one checkout")
@@ -365,22 +572,50 @@ def cluster_of(arguments, stream):
         yield client
 
 
-def extract_on_cluster(client, todo, folder, hashes, settings, finished):
-    """Each probe of ``todo`` one task on the cluster."""
+@contextlib.contextmanager
+def interrupts_kept_quiet():
+    """Ctrl+C as KeyboardInterrupt, after which the event loop's complaints about the Dask call it cut short
+    are not shown: tornado logs, as an "Exception in callback", distributed's own error in cancelling it."""
+    interrupted = threading.Event()
+
+    def interrupt(number, frame):
+        interrupted.set()
+        raise KeyboardInterrupt
+
+    def quiet(record):
+        return not interrupted.is_set()
+
+    event_loop = logging.getLogger("tornado.application")
+    event_loop.addFilter(quiet)
+    try:
+        with ctrl_c_handled_by(interrupt):
+            yield
+    finally:
+        event_loop.removeFilter(quiet)
+
+
+def extract_on_cluster(client, todo, folder, settings, finished):
+    """Each probe of ``todo`` one task on the cluster, given the bytes this client reads and hashes."""
     inputs = cluster.Inputs(client)
     threads = cluster.thread_shares(cluster.identities(client, cluster.worker_basics))
+    hashes = {}  # probe: the sha256 of the bytes its task got
 
     def submit(probe):
         path = os.path.join(folder, probe)
-        name, sha256, data = inputs.use(path, hashes[probe])
-        return client.submit(extract_task, name, sha256, data, path, settings, threads, pure=False)
+        try:
+            name, hashes[probe], data = inputs.use(path)
+        except OSError as error:  # gone or changed into something unreadable since it was listed
+            finished(probe, {"failure": probe_sha256(path)[1] or f"cannot be read ({error.strerror or error})"}, None)
+            return None
+        return client.submit(extract_task, name, hashes[probe], data, path, settings, threads, pure=False)
 
     def done(probe, future):
         inputs.done(os.path.join(folder, probe))
         if future.status == "finished":
-            finished(probe, future.result())
+            finished(probe, future.result(), hashes[probe])
         else:  # its workers died (KilledWorker), or the cluster went away: tried again next run
-            error = future.exception()
-            finished(probe, {"failure": f"{type(error).__name__}: {error}", "bad_probe": False})
+            error = future.exception() if future.status == "error" else None
+            why = f"{type(error).__name__}: {error}" if error else f"its task was {future.status}"
+            finished(probe, {"failure": why, "bad_probe": False}, hashes[probe])
 
     cluster.run_tasks(client, todo, submit, done)

@@ -69,22 +69,26 @@ def test_no_two_outputs_folders_or_run_files_share_a_name_whatever_the_probes_ar
 
 @given(probe_paths)
 def test_a_probe_keeps_its_plain_name_where_nothing_clashes_with_it_and_its_folder_always(probes):
+    """Its plain name: its relative path less its suffix, a top folder named as a run file renamed."""
     stems = output_stems(probes)
-    plain = {probe: probe[:-4] for probe in probes}
+    folders, plain = {}, {}
+    for probe in probes:
+        folder, _, name = probe.rpartition("/")
+        top = folder.split("/")[0]
+        if folder and any(same_name(top, run_file) for run_file in RUN_FILES):
+            folder = top + "-folder" + folder[len(top):]
+        folders[probe], plain[probe] = folder, f"{folder}/{name[:-4]}".lstrip("/")
     run_files_and_folders = list(RUN_FILES) + [
-        "/".join(probe.split("/")[:end]) for probe in probes for end in range(1, probe.count("/") + 1)]
+        "/".join(folder.split("/")[:end]) for folder in folders.values() if folder
+        for end in range(1, folder.count("/") + 2)]
     for probe in probes:
         mine = [plain[probe] + suffix for suffix in SUFFIXES]
         others = [plain[other] + suffix for other in probes if other != probe for suffix in SUFFIXES]
-        clash = any(same_name(path, other) for path in mine for other in others + run_files_and_folders)
-        folder, _, name = probe.rpartition("/")
-        top = folder.split("/")[0]
-        if any(same_name(top, run_file) for run_file in RUN_FILES):
-            folder = folder.replace(top, top + "-folder", 1)
-        elif not clash:
+        if not any(same_name(path, other) for path in mine for other in others + run_files_and_folders):
             assert stems[probe] == plain[probe]
+        name = probe.rpartition("/")[2]
         stem_folder, _, stem_name = stems[probe].rpartition("/")
-        assert stem_folder == folder
+        assert stem_folder == folders[probe]
         kept = name[:-4] + "-" + name[-3:]
         assert stem_name == name[:-4] or stem_name == kept or (
             stem_name.startswith(kept + "-") and stem_name[len(kept) + 1:].isdigit())
