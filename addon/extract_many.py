@@ -530,10 +530,22 @@ def remove_output(out, name):
 
 
 def extract_here(todo, folder, hashes, settings, finished):
-    """Each probe of ``todo`` in turn, in this process."""
-    for probe in todo:
-        path = os.path.join(folder, probe)
-        finished(probe, *extract_file(path, hashes[probe], settings))
+    """Each probe of ``todo`` in turn, in this process. Ctrl+C lets the probe in hand finish and be recorded,
+    then stops the run (a KeyboardInterrupt inside the OpenEXR binding's calls can crash the process); a
+    second Ctrl+C stops it at once."""
+    pressed = []
+
+    def press(number, frame):
+        pressed.append(number)
+        if len(pressed) > 1:
+            raise KeyboardInterrupt
+
+    with ctrl_c_handled_by(press):
+        for probe in todo:
+            path = os.path.join(folder, probe)
+            finished(probe, *extract_file(path, hashes[probe], settings))
+            if pressed:
+                raise KeyboardInterrupt
 
 
 def extract_file(path, sha256, settings):
