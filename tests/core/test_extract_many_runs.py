@@ -276,9 +276,11 @@ def test_ctrl_c_ends_in_one_line_and_status_130_with_the_ledger_whole_and_a_resu
     for k in range(count):
         (library / f"p{k:03}.exr").parent.mkdir(exist_ok=True)
         (library / f"p{k:03}.exr").symlink_to(tmp_path / "sky.exr")
+    # Its own process group, as a terminal's foreground job, with SIGINT not ignored (as a shell without job
+    # control leaves it for a background job, and so for a pytest started there and its children).
     process = subprocess.Popen([sys.executable, "-m", "addon", "extract-many", str(library), "-n", "2", "--out",
                                 str(out), *cluster], cwd=REPO, stderr=subprocess.PIPE, text=True,
-                               start_new_session=True)
+                               start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not (out / "summary.json").exists() and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
