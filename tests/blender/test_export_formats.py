@@ -123,6 +123,16 @@ def test_an_empty_path_says_no_file_name_was_given(constellation, tmp_path, monk
     assert sorted(os.listdir(tmp_path)) == before
 
 
+def test_a_constellation_whose_lamps_were_all_deleted_is_not_exported(constellation, tmp_path):
+    for lamp in [obj for obj in bpy.context.scene.objects if obj.type == "LIGHT"]:
+        bpy.data.objects.remove(lamp)
+    before = sorted(os.listdir(tmp_path))
+    assert refusal(filepath=str(tmp_path / "none.json")) == (
+        "Every lamp of this scene's Median Cut Lights was deleted, so there is nothing to export: click Update "
+        "Lights (or Create Lights) to make them again")
+    assert sorted(os.listdir(tmp_path)) == before
+
+
 @pytest.mark.parametrize("strength, read", [(3e38, "(inf, inf, inf)"), (1e-41, "(")])  # (a few digits)
 def test_lamps_a_float32_cannot_hold_are_never_made(empty_file, bundled_probe, strength, read):
     """A sun's Strength is single precision: a Background strength of 3e38 would make lamps of

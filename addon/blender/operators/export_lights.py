@@ -81,6 +81,10 @@ class WORLD_OT_median_cut_lights_export(bpy.types.Operator, ExportHelper):
         if document is None:
             self.report({"ERROR"}, "This scene has no Median Cut Lights to export: create them first")
             return {"CANCELLED"}
+        if not document["lights"]:
+            self.report({"ERROR"}, "Every lamp of this scene's Median Cut Lights was deleted, so there is nothing "
+                                   "to export: click Update Lights (or Create Lights) to make them again")
+            return {"CANCELLED"}
         if self.filepath.startswith("//") and not bpy.data.filepath:
             self.report({"ERROR"}, f"{self.filepath} is relative to the .blend file, which is not saved yet: "
                                    "save it first or give an absolute path")
