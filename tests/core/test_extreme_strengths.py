@@ -202,9 +202,11 @@ def test_extract_many_reports_a_probe_glTF_cannot_hold_and_does_the_others(tmp_p
     assert "Traceback" not in result.stderr
     summary = {entry["probe"]: entry for entry in json.loads((out / "summary.json").read_text())["probes"]}
     assert summary["dim.exr"]["error"] is None and (out / "dim.gltf").is_file()
-    assert summary["bright.exr"]["error"].startswith("glTF 2.0 cannot hold light ")
+    bright = library / "bright.exr"
+    assert summary["bright.exr"]["error"].startswith(f"{bright}: glTF 2.0 cannot hold light ")
     assert not (out / "bright.gltf").exists()
-    assert any(line.startswith("bad probe: glTF 2.0 cannot hold light ") for line in result.stderr.splitlines())
+    assert any(line.startswith(f"bad probe: {bright}: glTF 2.0 cannot hold light ")
+               for line in result.stderr.splitlines())
 
 
 @pytest.mark.parametrize("weights, message", [
