@@ -1,16 +1,14 @@
 """Reading light probes from disk: OpenEXR through the OpenEXR library, Radiance .hdr
-through OpenImageIO.
+with the core's own decoder (radiance.py).
 
 Files are recognised by their first bytes, not their names. Pixels come back as float32,
 row 0 at the top of the picture, before any validation (see probe.prepare_radiance).
 The size a file declares is checked against free memory before its pixels are read, and
 the libraries' own messages on stdout/stderr are silenced: every failure is one ProbeError.
 
-Why OpenImageIO for .hdr (measured, docs/measurements.md): it decodes m * 2^(e - 136)
-exactly as Blender's loader does (a test compares them bit for bit), read band by band into
-the float32 image it needs 1.2x the image at its peak, and it was faster than the fastest
-NumPy decoder we could write. The add-on does not need it: inside Blender, .hdr worlds are
-read by Blender's own loader.
+Why a decoder of our own for .hdr (measured, docs/measurements.md): spread over all cores it
+is faster than OpenImageIO, OpenCV and imagecodecs, it needs nothing but NumPy, and it gives
+the float32 values OpenImageIO gives, and so Blender, which reads .hdr through OpenImageIO.
 """
 
 import contextlib
@@ -23,14 +21,11 @@ import numpy as np
 
 from .parallel import thread_count
 from .probe import ProbeError, allocate, out_of_memory
+from .radiance import read_radiance
 
 EXR_MAGIC = b"\x76\x2f\x31\x01"
 RADIANCE_MAGICS = (b"#?RADIANCE", b"#?RGBE")
-ROWS_PER_READ = 64  # .hdr scanlines OpenImageIO converts to float per call
 EXR_ROWS_PER_READ = 256  # EXR scanlines per call: a multiple of every compression's block of lines
-# OpenImageIO's orientation of an image stored as it is shown, flipped left-right, turned
-# half a turn, flipped top-bottom (Radiance's +Y / -X resolution lines).
-_FLIPS = {1: (False, False), 2: (False, True), 3: (True, True), 4: (True, False)}
 
 
 def read_probe_pixels(path):
@@ -98,43 +93,6 @@ def _read_exr_pixels(exr, path, window, names, float_type):
         for channel, plane in enumerate(planes):
             pixels[start:stop, :, channel] = np.frombuffer(plane, np.float32).reshape(stop - start, width)
     return pixels if len(wanted) == 3 else pixels[:, :, 0]
-
-
-def read_radiance(path):
-    """Float32 RGB pixels of a Radiance .hdr, row 0 at the top of the picture."""
-    try:
-        import OpenImageIO
-    except ImportError:
-        raise ProbeError(f"{path}: reading .hdr needs the OpenImageIO package (pip install OpenImageIO)") from None
-    with open(path, "rb") as handle:
-        header = handle.read(1 << 16).split(b"\n\n", 1)[0]
-    for line in header.split(b"\n"):
-        if line.startswith(b"FORMAT=") and line.strip() != b"FORMAT=32-bit_rle_rgbe":
-            raise ProbeError(f"{path}: unsupported Radiance format {line.decode(errors='replace')} "
-                             "(only 32-bit_rle_rgbe)")
-    with native_output_silenced():
-        image = OpenImageIO.ImageInput.open(path)
-        if image is None:
-            raise ProbeError(f"{path}: not a readable Radiance .hdr file ({OpenImageIO.geterror().strip()})")
-        try:
-            spec = image.spec()
-            orientation = spec.get_int_attribute("Orientation", 1)
-            if orientation not in _FLIPS:
-                raise ProbeError(f"{path}: unsupported Radiance resolution line (only ±Y H ±X W)")
-            pixels = allocate((spec.height, spec.width, 3), np.float32, f"{path}: a {spec.width}x{spec.height} image")
-            flip_rows, flip_columns = _FLIPS[orientation]
-            target = pixels[::-1] if flip_rows else pixels
-            target = target[:, ::-1] if flip_columns else target
-            for start in range(0, spec.height, ROWS_PER_READ):
-                stop = min(start + ROWS_PER_READ, spec.height)
-                rows = image.read_scanlines(0, 0, start, stop, 0, 0, 3, "float")
-                if rows is None:
-                    raise ProbeError(f"{path}: the Radiance file is truncated or corrupt "
-                                     f"({image.geterror().strip() or 'unreadable scanlines'})")
-                target[start:stop] = rows
-        finally:
-            image.close()
-    return pixels
 
 
 def _stop_exr_threads():

@@ -153,13 +153,13 @@ def test_transposed_radiance_resolution_lines_are_refused(tmp_path):
     assert str(error.value) == f"{path}: unsupported Radiance resolution line (only ±Y H ±X W)"
 
 
-def test_missing_openimageio_is_explained(tmp_path, monkeypatch):
+def test_radiance_files_are_read_without_openimageio(tmp_path, monkeypatch):
+    """The command line reads .hdr with NumPy alone, as the add-on must inside Blender, which has no
+    OpenImageIO: 128 * 2^(129 - 136) = 1."""
     path = tmp_path / "a.hdr"
-    write_flat_rgbe(path, np.full((2, 4, 4), 128, np.uint8))
+    write_flat_rgbe(path, np.full((2, 4, 4), (128, 128, 128, 129), np.uint8))
     monkeypatch.setitem(sys.modules, "OpenImageIO", None)  # as where the package is not installed
-    with pytest.raises(ProbeError) as error:
-        read_probe_pixels(path)
-    assert str(error.value) == f"{path}: reading .hdr needs the OpenImageIO package (pip install OpenImageIO)"
+    np.testing.assert_array_equal(read_probe_pixels(path), np.ones((2, 4, 3), np.float32))
 
 
 @pytest.mark.parametrize("kind", ["image", "EXR"])
@@ -285,7 +285,7 @@ def test_an_image_too_large_for_free_memory_is_refused_before_converting(monkeyp
     (b"P6 hello", "not an OpenEXR or Radiance"),
     (b"#?RADIANCE\nFORMAT=32-bit_rle_xyze\n\n-Y 2 +X 4\n", "unsupported Radiance format"),
     (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 2 +X 4\n\x01", "truncated or corrupt"),
-    (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 32000 +X 2000000\n", "not a readable Radiance"),
+    (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 32000 +X 2000000\n", "truncated or corrupt"),
     (b"v/1\x01garbage", "not a readable EXR file"),
 ])
 def test_broken_files_give_one_clear_error(tmp_path, capfd, content, message):

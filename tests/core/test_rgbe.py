@@ -113,12 +113,12 @@ def corrupt(data, scanline_start, width):
     broken = "the Radiance file is truncated or corrupt "
     return {
         "wrong width": (data[:scanline_start + 2] + bytes([width >> 8, (width & 255) ^ 1]) + data[scanline_start + 4:],
-                        broken + "(wrong scanline width for scanline 0)"),
+                        broken + f"(scanline 0 says it is {width ^ 1} pixels wide, not {width})"),
         "zero count": (data[:scanline_start + 4] + b"\x00" + data[scanline_start + 5:],
-                       broken + "(bad scanline 0 data)"),
-        "cut short": (data[:-3], broken + "(Read error on scanline 1)"),
+                       broken + "(bad run-length data in scanline 0)"),
+        "cut short": (data[:-3], broken + "(it ends in scanline 1)"),
         "second scanline": (data[:second + 3] + bytes([width + 1]) + data[second + 4:],
-                            broken + "(wrong scanline width for scanline 1)"),
+                            broken + f"(scanline 1 says it is {width + 1} pixels wide, not {width})"),
     }
 
 
@@ -138,8 +138,8 @@ def test_broken_run_length_data_is_explained(tmp_path, case):
 @pytest.mark.parametrize("content, message", [
     (b"#?RADIANCE\nFORMAT=32-bit_rle_xyze\n\n-Y 2 +X 4\n",
      "unsupported Radiance format FORMAT=32-bit_rle_xyze (only 32-bit_rle_rgbe)"),
-    (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n-Y 2 +X 4\n", "not a readable Radiance .hdr file (RGBE read error -- "
-     "early end of file at position 44, asked for 128, got 0 bytes, file size 44)"),
+    (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n-Y 2 +X 4\n",
+     "not a readable Radiance .hdr file (no blank line ends its header)"),
     (b"#?RADIANCE\n\n+X 4 -Y 2\n" + bytes(32), "not a readable Radiance .hdr file (no FORMAT specifier found)"),
 ])
 def test_broken_headers_are_explained(tmp_path, content, message):
