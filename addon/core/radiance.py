@@ -24,6 +24,7 @@ import functools
 import math
 import mmap
 import re
+import threading
 
 import numpy as np
 
@@ -62,9 +63,9 @@ def read_radiance(path):
     target = pixels[::-1] if flip_rows else pixels
     target = target[:, ::-1] if flip_columns else target
     memory, size = file_bytes(path, size)
-    # The bytes' uses can wait in the first bytes of the image while its rows are decoded from
-    # the last to the first: row r's floats start at 12 W r, past the uses of all rows before it
-    # (a scanline takes at most 5 W bytes), so no row overwrites uses still to be read.
+    # The bytes' uses can wait in the first bytes of the image while its rows are decoded from the
+    # last to the first (decode_bands): row r's floats start at 12 W r, past the uses of all rows
+    # before it (a scanline takes at most 5 W bytes).
     room = pixels.reshape(-1).view(np.uint8)[:size + 2] if not flip_rows and size + 2 <= pixels.nbytes else None
     decode(memory, size, pixels_at, target, room, path)
     return pixels
@@ -126,19 +127,34 @@ def decode(memory, size, pixels_at, target, room, path):
     starts, ends = scanlines.starts, scanlines.ends
     if len(starts) == height and starts[0] == pixels_at and np.array_equal(ends[:-1], starts[1:]):  # nearly every file
         scanlines.walk_alone(height - 1, height - 1, path)  # the last one: nothing after it stops it
-        if run_last_rows_first(decoding_jobs(scanlines, [("run-length", 0, 0, height)], target)):
+        if decode_bands(scanlines_bands(scanlines, [("run-length", 0, 0, height)], target)):
             return
         scanlines = RunLengthScanlines(memory, size, width, marks, room)  # rows decoded have overwritten uses
-    run_last_rows_first(decoding_jobs(scanlines, scanline_pieces(scanlines, pixels_at, height, path), target))
+    decode_bands(scanlines_bands(scanlines, scanline_pieces(scanlines, pixels_at, height, path), target))
 
 
-def run_last_rows_first(jobs):
-    """Run the bands' jobs from the last rows to the first, on all cores but the first few bands
-    one at a time after the others: uses that wait in the image are then overwritten only once
-    read. Returns whether every band could be decoded."""
-    jobs = jobs[::-1]
-    alone = thread_count() + 1
-    return all(in_threads(lambda job: job(), jobs[:-alone])) & all([job() for job in jobs[-alone:]])
+def decode_bands(bands):
+    """Decode ``bands``, (read, into) each, from the last rows to the first on all cores: each band
+    reads its bytes (read() gives its channels, or None if they do not make its rows), waits until
+    the band before it has read its own, then writes its rows; so a row overwrites uses waiting in
+    the image only once they have been read. Returns whether every band could be decoded."""
+    bands = bands[::-1]
+    read = [threading.Event() for _ in bands]
+
+    def decode_band(index):
+        source, into = bands[index]
+        try:
+            channels = source()
+        finally:
+            if index:
+                read[index - 1].wait()
+            read[index].set()
+        if channels is None:
+            return False
+        rgbe_to_float(channels, into)
+        return True
+
+    return all(in_threads(decode_band, range(len(bands))))
 
 
 def scanline_marks(memory, pixels_at, size, width):
@@ -234,15 +250,14 @@ class RunLengthScanlines:
         pixels = np.add.reduceat(self.uses, edges, dtype=np.int64)[::2] if len(edges) else np.zeros(0, np.int64)
         return (self.ends == self.limits) & (pixels == 4 * self.width)
 
-    def expand(self, lanes, into):
-        """Decode the chained scanlines ``lanes`` into the band of rows ``into``, each byte repeated
-        as often as it is used, if that makes their 4 W pixels each; returns whether it did."""
+    def channels(self, lanes):
+        """The channel planes of the chained scanlines ``lanes``, each byte repeated as often as it
+        is used, or None if that does not make 4 W pixels of each."""
         base, stop = self.starts[lanes.start], self.ends[lanes.stop - 1]
         planes = np.repeat(self.data[base:stop], self.uses[base:stop])
         if planes.size != (lanes.stop - lanes.start) * 4 * self.width:
-            return False
-        rgbe_to_float(planes.reshape(-1, 4, self.width).transpose(1, 0, 2), into)
-        return True
+            return None
+        return planes.reshape(-1, 4, self.width).transpose(1, 0, 2)
 
 
 def scanline_pieces(scanlines, pixels_at, height, path):
@@ -277,27 +292,21 @@ def scanline_pieces(scanlines, pixels_at, height, path):
     return pieces
 
 
-def decoding_jobs(scanlines, pieces, target):
-    """One job per band of each piece, writing its rows of ``target``; each returns whether it could."""
-    jobs, rows_per_band = [], max(1, PIXELS_PER_BAND // scanlines.width)
+def scanlines_bands(scanlines, pieces, target):
+    """The bands of rows of each piece, (read, into): what gives the band's channels, and its rows
+    of ``target``."""
+    bands, rows_per_band, width = [], max(1, PIXELS_PER_BAND // scanlines.width), scanlines.width
     for kind, row, at, count in pieces:
         for first in range(0, count, rows_per_band):
             rows = slice(row + first, row + min(first + rows_per_band, count))
             if kind == "run-length":
-                lanes = slice(at + first, at + rows.stop - row)
-                jobs.append(functools.partial(scanlines.expand, lanes, target[rows]))
+                read = functools.partial(scanlines.channels, slice(at + first, at + rows.stop - row))
             else:
-                jobs.append(functools.partial(flat_rows, scanlines.data, at + 4 * scanlines.width * first,
-                                              target[rows]))
-    return jobs
-
-
-def flat_rows(data, offset, into):
-    """Decode flat scanlines, 4 bytes a pixel, from ``offset`` into the band of rows ``into``."""
-    rows, width = into.shape[:2]
-    pixels = data[offset:offset + rows * width * 4].reshape(rows, width, 4)
-    rgbe_to_float(pixels.transpose(2, 0, 1), into)
-    return True
+                offset = at + 4 * width * first
+                flat = scanlines.data[offset:offset + 4 * width * (rows.stop - rows.start)]
+                read = functools.partial(flat.reshape(-1, width, 4).transpose, 2, 0, 1)
+            bands.append((read, target[rows]))
+    return bands
 
 
 def rgbe_to_float(channels, into):
