@@ -13,7 +13,8 @@ extract-many the lat-long probes of ../shared/hdri (23 found; the angular one an
              target: --workers 2 at least 1.7x faster than --workers 1
 
 Every run writes into a fresh folder under --out. Wall-clock times on a shared machine are noisy:
-the load average is printed before and after each part; rerun on an idle machine for docs/measurements.md.
+the CPU and the load average before and after each part are printed (benchmarks/machine.py), with a
+warning above a load of 1; rerun on an idle machine for docs/measurements.md.
 """
 
 import argparse
@@ -26,13 +27,13 @@ import subprocess
 import sys
 import time
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from machine import load_average, machine_report  # noqa: E402
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 COMPARE = os.path.join(REPO, "addon", "compare.py")
 SHARED_HDRI = os.path.join(os.path.dirname(REPO), "shared", "hdri")
-
-
-def load():
-    return "load average " + " ".join(f"{value:.2f}" for value in os.getloadavg())
 
 
 def timed(command, out):
@@ -111,11 +112,10 @@ def main():
                         help="of the default comparison (default 50, the default run's own)")
     parser.add_argument("--out", default=os.path.join(REPO, "out", "bench-distributed"))
     arguments = parser.parse_args()
-    print(f"{os.cpu_count()} CPU cores")
     for part in arguments.parts:
-        print(f"[{part}] before: {load()}", flush=True)
+        before = load_average()
         PARTS[part](arguments)
-        print(f"[{part}] after: {load()}", flush=True)
+        print(f"[{part}] {machine_report([before, load_average()])}", flush=True)
 
 
 if __name__ == "__main__":

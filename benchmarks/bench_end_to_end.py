@@ -5,6 +5,7 @@ peer program (thefranke/mediancut, C++ with stb_image) run alternately on the sa
     .venv/bin/python benchmarks/bench_end_to_end.py                       # 4K and 8K, CLI and operator
     .venv/bin/python benchmarks/bench_end_to_end.py --sizes 16384 --repeats 1
     .venv/bin/python benchmarks/bench_end_to_end.py --sizes 8192 --peer /path/to/mediancut --repeats 5
+    .venv/bin/python benchmarks/bench_end_to_end.py --sizes 8192 --peer /path/to/mediancut --record out/speed.md
 
 The probes are Debevec's Grace Cathedral (../shared/hdri, else Blender's bundled forest)
 upsampled bilinearly to each width and written once to out/benchmark-probes/ (.hdr by
@@ -15,6 +16,11 @@ process: Python, NumPy, Blender for the operator). Runs of the CLI, the
 operator and the peer alternate, and the best of --repeats is shown, so that a busy
 machine slows all of them alike. Stage times come from one extra process per probe that
 times each step of the same path in turn.
+
+Beside the figures stand the CPU's model and cores and the 1-minute load average before the runs
+and after each round of them. Above a load of 1 the report says the figures are not comparable
+(a busy machine slows our threads and a single-threaded peer differently), and --record, which
+writes the report to a file as well, refuses to write it unless --force.
 """
 
 import argparse
@@ -28,6 +34,11 @@ import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from machine import is_idle, load_average, machine_report  # noqa: E402
+
+from addon.core.output_file import write_bytes_atomically  # noqa: E402
 PROBES = os.path.join(REPO, "out", "benchmark-probes")
 SOURCE = os.path.join(os.path.dirname(REPO), "shared", "hdri", "debevec_latlong", "grace_probe_latlong.hdr")
 ROWS_PER_BAND = 256
@@ -43,10 +54,17 @@ def main():
     parser.add_argument("--no-operator", action="store_true", help="only the command line")
     parser.add_argument("--peer", metavar="PROGRAM", help="a peer program taking the .hdr path (run in a "
                                                            "scratch folder: thefranke/mediancut writes test.bmp)")
+    parser.add_argument("--record", metavar="FILE", help="also write the report to FILE, only if the machine "
+                                                         "stayed idle (1-minute load average at most 1)")
+    parser.add_argument("--force", action="store_true", help="with --record: write it even under load")
     parser.add_argument("--worker", nargs=4, metavar=("KIND", "PROBE", "COUNT", "METHOD"), help=argparse.SUPPRESS)
     arguments = parser.parse_args()
     if arguments.worker:
         return worker(*arguments.worker)
+    loads = [load_average()]
+    if arguments.record and not arguments.force and not is_idle(loads):
+        sys.exit(f"not measuring for --record {arguments.record}: the 1-minute load average is {loads[0]:.2f}, "
+                 "above 1, so the figures would not be comparable (--force records them anyway)")
     rows, stage_rows = [], []
     for size in arguments.sizes:
         probes = {fmt: benchmark_probe(size, fmt) for fmt in arguments.formats}
@@ -62,6 +80,7 @@ def main():
                 seconds, peak_mb, report = run_case(kind, probes[fmt], arguments.count, method, arguments.peer)
                 if seconds < best[case][0]:
                     best[case] = (seconds, peak_mb, report)
+            loads.append(load_average())
         peer_seconds = best.get(("peer", "hdr", "median-cut"), (None,))[0]
         image_mb = size * (size // 2) * 12 / 2**20
         for (kind, fmt, method), (seconds, peak_mb, report) in best.items():
@@ -75,15 +94,22 @@ def main():
                 stage_rows.append(f"| {size}x{size // 2} | .{fmt} | {method} | "
                                   + " | ".join(f"{stages[name]:.2f}" for name in STAGES) + " |")
         print(f"done {size}", file=sys.stderr, flush=True)
-    print(f"{os.cpu_count()} CPU(s); {arguments.count} lights; best of {arguments.repeats} alternated runs; "
-          "seconds of the whole process (of its first run, for the operator) and its peak resident MB; "
-          "'second run' is the operator's next run in the same Blender session")
-    print("\n| probe | file | program | method | end to end s | second run s | peak MB | peak / float32 image | "
-          "/ peer |\n|---|---|---|---|---|---|---|---|---|")
-    print("\n".join(rows))
-    print("\nStages of the command line's path, seconds (one process per probe):\n")
-    print("| probe | file | method | " + " | ".join(STAGES) + " |\n|---|---|---|" + "---|" * len(STAGES))
-    print("\n".join(stage_rows))
+    loads.append(load_average())
+    report = "\n".join([
+        f"{time.strftime('%Y-%m-%d %H:%M')}. {machine_report(loads)}",
+        f"\n{arguments.count} lights; best of {arguments.repeats} alternated runs; seconds of the whole process "
+        "(of its first run, for the operator) and its peak resident MB; 'second run' is the operator's next run "
+        "in the same Blender session",
+        "\n| probe | file | program | method | end to end s | second run s | peak MB | peak / float32 image | "
+        "/ peer |\n|---|---|---|---|---|---|---|---|---|", *rows,
+        "\nStages of the command line's path, seconds (one process per probe):\n",
+        "| probe | file | method | " + " | ".join(STAGES) + " |\n|---|---|---|" + "---|" * len(STAGES), *stage_rows])
+    print(report)
+    if arguments.record:
+        if not arguments.force and not is_idle(loads):
+            sys.exit(f"not writing {arguments.record}: the load rose above 1 during the runs, so the figures "
+                     "are not comparable (--force records them anyway)")
+        write_bytes_atomically(arguments.record, (report + "\n").encode())
 
 
 STAGES = ("read", "validate", "energy map", "cut", "lights and irradiance cells", "irradiance error", "sha256")
@@ -162,7 +188,7 @@ def stage_report(probe, count, method):
     lap("validate")
     energy_map = EnergyMap(radiance)
     lap("energy map")
-    regions = METHODS[method](energy_map, count)
+    regions = METHODS[method].regions(energy_map, count)
     del energy_map
     lap("cut")
     cells = CoarseCells(*radiance.shape[:2])

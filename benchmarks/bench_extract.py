@@ -21,6 +21,9 @@ import tracemalloc
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from machine import load_average, machine_report  # noqa: E402
 
 from addon.extract import bundled_probe  # noqa: E402
 from addon.core.extract import METHODS, extract_lights  # noqa: E402
@@ -62,8 +65,9 @@ def main():
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per case; the best is shown")
     parser.add_argument("--irradiance", action="store_true", help="also time the irradiance error")
     arguments = parser.parse_args()
+    loads = [load_average()]
     path, base = source_probe()
-    print(f"source: {path}; {os.cpu_count()} CPU(s); best of {arguments.repeats}")
+    print(f"source: {path}; best of {arguments.repeats}")
     print("| resolution | N | method | seconds | peak extra MB | image MB | peak / image |")
     print("|---|---|---|---|---|---|---|")
     for width in arguments.sizes:
@@ -77,6 +81,7 @@ def main():
         if arguments.irradiance:
             print(irradiance_timing(radiance, arguments.counts[-1], arguments.repeats), flush=True)
         del radiance
+    print(machine_report(loads + [load_average()]))
 
 
 def irradiance_timing(radiance, count, repeats):
