@@ -1,25 +1,31 @@
-"""Radiance .hdr (RGBE) files decoded with NumPy on all cores, to the same float32 values as
-OpenImageIO and so Blender, which reads .hdr through it.
+"""Radiance .hdr (RGBE) files decoded with NumPy on all cores, to the float32 values OpenImageIO
+gives, and so Blender, which reads .hdr through it.
 
 A file is a text header, a resolution line and H scanlines of W pixels. A scanline is flat
 (W pixels of 4 bytes: R, G, B and a shared exponent E) or run-length encoded: the bytes
 2 2 W>>8 W&255, then each of its four channels as packets, a run (128 + n, byte) or literals
-(n, n bytes). The decoding goes in passes, each a few NumPy operations over many scanlines:
+(n, n bytes). A scanline's packets can only be read one after the other, so the decoder reads
+them for all scanlines at once, each pass a few NumPy operations over thousands of them:
 
-1. every ``2 2 W>>8 W&255`` in the file is taken as the start of a scanline;
-2. the packets are walked from all those starts at once, one packet of every scanline per
-   step, keeping each packet's first byte: as many steps as the longest scanline has packets;
-3. the starts that chain, each scanline ending where the next begins, are the scanlines
-   (a mark that only happens to lie in a scanline's pixels is dropped);
-4. bands of scanlines are expanded on all cores: each byte repeated as often as it is used
-   (a run's byte n times, literals once, packet and scanline headers never) gives the channel
-   planes, and m * 2^(e - 136) the float pixels.
+1. every ``2 2 W>>8 W&255`` among the pixels is taken to start a scanline (a mark);
+2. the packets are walked from every mark at once, one packet of each per step, each up to
+   the next mark, marking how often each byte is used: a packet's first byte never, a run's
+   byte n times, literals once (as many steps as the longest scanline has packets);
+3. where each walk reached the next mark with 4 W pixels, the marks are the scanlines; where
+   not, the file is followed scanline by scanline as OpenImageIO reads it, each scanline the
+   walks cannot vouch for walked alone, with OpenImageIO's checks and a one-line error;
+4. bands of rows are expanded on all cores: each byte repeated as often as it is used gives
+   the channel planes, and m * 2^(e - 136) the floats.
 
 What OpenImageIO reads as flat is read as flat: widths under 8 or over 32767, and each
-scanline that does not start with 2 2. Old-style repeat pixels (1 1 1 n) are plain pixels
-there, as OpenImageIO and Blender decode them.
+scanline that does not start 2 2. Old-style repeat pixels (1 1 1 n) are plain pixels there,
+as OpenImageIO and Blender decode them. Unlike OpenImageIO, a run-length scanline whose packet
+runs across two of its channels, yet whose four channels hold 4 W pixels in all (two damaged
+counts that make up for each other), is decoded rather than refused: the walks count pixels
+per scanline, not per channel, which would double their work.
 """
 
+import bisect
 import functools
 import math
 import mmap
@@ -35,6 +41,7 @@ HEADER_BYTES = 1 << 16  # the header and the resolution line must end within the
 RUN_LENGTH_WIDTHS = range(8, 0x8000)  # scanline widths that may be run-length encoded
 PIXELS_PER_BAND = 1 << 16  # pixels expanded per step: what np.repeat reads and writes stays in cache
 LANES_PER_WALK = 1024  # fewest scanlines a thread walks: fewer cost more in calls than they save
+THREADED_PIXELS = 1 << 20  # smaller images are expanded on one thread: threads would cost more than they save
 STEPS_PER_BLOCK = 64  # packet steps between checks for scanlines still walking
 SUPPORTED_FORMAT = b"FORMAT=32-bit_rle_rgbe"
 RESOLUTION = re.compile(rb"\s*([-+])Y\s+(\d+)\s+([-+])X\s+(\d+)")
@@ -63,9 +70,9 @@ def read_radiance(path):
     target = pixels[::-1] if flip_rows else pixels
     target = target[:, ::-1] if flip_columns else target
     memory, size = file_bytes(path, size)
-    # The bytes' uses can wait in the first bytes of the image while its rows are decoded from the
-    # last to the first (decode_bands): row r's floats start at 12 W r, past the uses of all rows
-    # before it (a scanline takes at most 5 W bytes).
+    # The bytes' uses can wait in the first bytes of the image (byte i of the image for byte i of
+    # the file) while its rows are decoded from the last to the first (decode_bands): row r's
+    # floats start at 12 W r, past the uses of all rows before it (a scanline takes at most 5 W bytes).
     room = pixels.reshape(-1).view(np.uint8)[:size + 2] if not flip_rows and size + 2 <= pixels.nbytes else None
     decode(memory, size, pixels_at, target, room, path)
     return pixels
@@ -125,35 +132,47 @@ def decode(memory, size, pixels_at, target, room, path):
     marks = scanline_marks(memory, pixels_at, size, width)
     scanlines = RunLengthScanlines(memory, size, width, marks, room)
     starts, ends = scanlines.starts, scanlines.ends
-    if len(starts) == height and starts[0] == pixels_at and np.array_equal(ends[:-1], starts[1:]):  # nearly every file
+    fast = len(starts) == height and starts[0] == pixels_at and np.array_equal(ends[:-1], starts[1:])
+    if fast:  # nearly every file: each mark starts a scanline, in order
         scanlines.walk_alone(height - 1, height - 1, path)  # the last one: nothing after it stops it
-        if decode_bands(scanlines_bands(scanlines, [("run-length", 0, 0, height)], target)):
-            return
-        scanlines = RunLengthScanlines(memory, size, width, marks, room)  # rows decoded have overwritten uses
-    decode_bands(scanlines_bands(scanlines, scanline_pieces(scanlines, pixels_at, height, path), target))
+    pieces = [("run-length", 0, 0, height)] if fast else scanline_pieces(scanlines, pixels_at, height, path)
+    decoded = decode_bands(scanlines_bands(scanlines, pieces, target))
+    if decoded is None:  # rows would overwrite uses still to be read (scanlines of more than 5 W bytes)
+        decode(memory, size, pixels_at, target, None, path)
+    elif not decoded:  # some scanline's bytes do not make its pixels: follow the file scanline by scanline
+        scanlines = RunLengthScanlines(memory, size, width, marks, room)
+        decode_bands(scanlines_bands(scanlines, scanline_pieces(scanlines, pixels_at, height, path), target))
 
 
 def decode_bands(bands):
-    """Decode ``bands``, (read, into) each, from the last rows to the first on all cores: each band
-    reads its bytes (read() gives its channels, or None if they do not make its rows), waits until
-    the band before it has read its own, then writes its rows; so a row overwrites uses waiting in
-    the image only once they have been read. Returns whether every band could be decoded."""
+    """Decode ``bands`` (scanlines_bands) from the last rows to the first on all cores: a band reads
+    its bytes and their uses, then writes its rows once every band before it whose uses lie where
+    those rows go has read them. Returns whether every band's bytes made its rows; None, decoding
+    nothing, if some band's rows would go where the uses of a band after it lie."""
     bands = bands[::-1]
-    read = [threading.Event() for _ in bands]
+    readers = [(reads, index) for index, (_, _, _, reads) in enumerate(bands) if reads]
+    lows, highs = [-low for (low, _), _ in readers], [-high for (_, high), _ in readers]  # rising: reads fall
+    waits = [[reader for _, reader in readers[bisect.bisect_right(lows, -high):bisect.bisect_left(highs, -low)]]
+             for _, _, (low, high), _ in bands]
+    if any(reader > index for index, readers_below in enumerate(waits) for reader in readers_below):
+        return None
+    have_read = [threading.Event() for _ in bands]
 
     def decode_band(index):
-        source, into = bands[index]
+        read, into, _, _ = bands[index]
         try:
-            channels = source()
+            channels = read()
         finally:
-            if index:
-                read[index - 1].wait()
-            read[index].set()
+            have_read[index].set()
+        for reader in waits[index]:
+            have_read[reader].wait()
         if channels is None:
             return False
         rgbe_to_float(channels, into)
         return True
 
+    if sum(into.shape[0] * into.shape[1] for _, into, _, _ in bands) < THREADED_PIXELS:
+        return all([decode_band(index) for index in range(len(bands))])
     return all(in_threads(decode_band, range(len(bands))))
 
 
@@ -293,19 +312,24 @@ def scanline_pieces(scanlines, pixels_at, height, path):
 
 
 def scanlines_bands(scanlines, pieces, target):
-    """The bands of rows of each piece, (read, into): what gives the band's channels, and its rows
-    of ``target``."""
+    """The bands of rows of each piece, in order: (what gives the band's channels, its rows of
+    ``target``, the bytes those rows take in the image, the bytes of the image its uses take if
+    they wait there, else None)."""
     bands, rows_per_band, width = [], max(1, PIXELS_PER_BAND // scanlines.width), scanlines.width
+    uses_in_image = scanlines.uses.base is not None
     for kind, row, at, count in pieces:
         for first in range(0, count, rows_per_band):
             rows = slice(row + first, row + min(first + rows_per_band, count))
             if kind == "run-length":
-                read = functools.partial(scanlines.channels, slice(at + first, at + rows.stop - row))
+                lanes = slice(at + first, at + rows.stop - row)
+                read = functools.partial(scanlines.channels, lanes)
+                reads = (int(scanlines.starts[lanes.start]), int(scanlines.ends[lanes.stop - 1]))
             else:
                 offset = at + 4 * width * first
                 flat = scanlines.data[offset:offset + 4 * width * (rows.stop - rows.start)]
-                read = functools.partial(flat.reshape(-1, width, 4).transpose, 2, 0, 1)
-            bands.append((read, target[rows]))
+                read, reads = functools.partial(flat.reshape(-1, width, 4).transpose, 2, 0, 1), None
+            bands.append((read, target[rows], (12 * width * rows.start, 12 * width * rows.stop),
+                          reads if uses_in_image else None))
     return bands
 
 

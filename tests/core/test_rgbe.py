@@ -174,6 +174,28 @@ def test_marks_that_only_look_like_scanline_starts_are_pixels(tmp_path):
     np.testing.assert_array_equal(read_probe_pixels(path), openimageio_pixels(path))
 
 
+@pytest.mark.parametrize("rows_per_band", [1, 2])
+def test_bytes_between_scanlines_are_read_as_openimageio_reads_them(tmp_path, monkeypatch, rows_per_band):
+    """Two rows: a run-length scanline, 12 W bytes that start no scanline, then a second run-length
+    scanline. OpenImageIO reads the first 4 W of those bytes as the second row, flat, and ignores the
+    rest. The marks (two, as many as the rows) seem to be the scanlines, but the first one runs on
+    over the junk to the second; with one row per band, its uses would also lie where the second
+    row's floats go."""
+    from addon.core import radiance
+
+    width = 40
+    monkeypatch.setattr(radiance, "PIXELS_PER_BAND", width * rows_per_band)
+    rgbe = np.random.default_rng(13).integers(3, 256, (3, width, 4), dtype=np.uint8)
+    junk = np.random.default_rng(14).integers(3, 256, 12 * width, dtype=np.uint8)
+    first = write_radiance(tmp_path / "first.hdr", rgbe[:1]).read_bytes().replace(b"-Y 1 ", b"-Y 2 ")
+    second = write_radiance(tmp_path / "second.hdr", rgbe[2:]).read_bytes()
+    path = tmp_path / "junk.hdr"
+    path.write_bytes(first + junk.tobytes() + second[second.index(bytes([2, 2, 0, width])):])
+    expected = np.concatenate([rgbe[:1], junk[:4 * width].reshape(1, width, 4)])
+    assert_decodes_to(read_probe_pixels(path), expected)
+    np.testing.assert_array_equal(read_probe_pixels(path), openimageio_pixels(path))
+
+
 def test_old_style_repeat_pixels_and_bytes_after_the_last_scanline_are_pixels_and_ignored(tmp_path):
     """A flat pixel 1 1 1 n repeated the pixel before it in Radiance's first run-length rule; OpenImageIO,
     and so Blender, read it as the pixel it is. Bytes after the last scanline (here a scanline's mark
