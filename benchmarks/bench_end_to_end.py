@@ -54,6 +54,8 @@ def main():
     parser.add_argument("--no-operator", action="store_true", help="only the command line")
     parser.add_argument("--peer", metavar="PROGRAM", help="a peer program taking the .hdr path (run in a "
                                                            "scratch folder: thefranke/mediancut writes test.bmp)")
+    parser.add_argument("--baseline", metavar="CHECKOUT", help="another checkout (git worktree add /tmp/main main) "
+                                                               "whose command line runs alternately with this one's")
     parser.add_argument("--record", metavar="FILE", help="also write the report to FILE, only if the machine "
                                                          "stayed idle (1-minute load average at most 1)")
     parser.add_argument("--force", action="store_true", help="with --record: write it even under load")
@@ -68,7 +70,8 @@ def main():
     rows, stage_rows = [], []
     for size in arguments.sizes:
         probes = {fmt: benchmark_probe(size, fmt) for fmt in arguments.formats}
-        cases = [("CLI", fmt, method) for fmt in probes for method in arguments.methods]
+        clis = ["CLI"] + (["CLI of --baseline"] if arguments.baseline else [])
+        cases = [(cli, fmt, method) for fmt in probes for method in arguments.methods for cli in clis]
         if not arguments.no_operator:
             cases += [("operator", fmt, method) for fmt in probes for method in arguments.methods]
         if arguments.peer and "hdr" in probes:
@@ -77,7 +80,7 @@ def main():
         for _ in range(arguments.repeats):
             for case in cases:
                 kind, fmt, method = case
-                seconds, peak_mb, report = run_case(kind, probes[fmt], arguments.count, method, arguments.peer)
+                seconds, peak_mb, report = run_case(kind, probes[fmt], arguments.count, method, arguments)
                 if seconds < best[case][0]:
                     best[case] = (seconds, peak_mb, report)
             loads.append(load_average())
@@ -115,15 +118,15 @@ def main():
 STAGES = ("read", "validate", "energy map", "cut", "lights and irradiance cells", "irradiance error", "sha256")
 
 
-def run_case(kind, probe, count, method, peer):
+def run_case(kind, probe, count, method, arguments):
     if kind == "peer":
         with tempfile.TemporaryDirectory() as scratch:
-            return timed([peer, probe], cwd=scratch) + (None,)
-    if kind == "CLI":
+            return timed([arguments.peer, probe], cwd=scratch) + (None,)
+    if kind.startswith("CLI"):
         with tempfile.TemporaryDirectory() as scratch:
             command = [sys.executable, "-m", "addon", "extract", probe, "-n", str(count), "--method", method,
                        "-o", os.path.join(scratch, "lights.json")]
-            return timed(command, cwd=REPO) + (None,)
+            return timed(command, cwd=arguments.baseline if kind == "CLI of --baseline" else REPO) + (None,)
     _, peak_mb, report = run_worker("operator", probe, count, method)
     return report["first"], peak_mb, report
 
