@@ -3,18 +3,26 @@
 with its thread pool at 1 thread and at all cores, and against OpenCV (opencv-python-headless)
 and imagecodecs where they are installed.
 
-    .venv/bin/python benchmarks/bench_hdr_read.py [--sizes 8192 1024] [--repeats 5]
+    .venv/bin/python benchmarks/bench_hdr_read.py [--sizes 8192] [--repeats 7]
 
 The probes are bench_end_to_end.py's (Grace upsampled, out/benchmark-probes/) at each width,
-and the 1K ones of ../shared/hdri/polyhaven_1k as they are. Every reader reads the same files
-in one process, in turn, --repeats times (alternated, so that a busy machine slows all alike);
-the best time is shown, and its ratio to OpenImageIO in bands, the reader the command line used
-before. Each reader's image is compared bit for bit with OpenImageIO's.
+and the 1K ones of ../shared/hdri/polyhaven_1k as they are. Each read is a process of its own,
+as the command line's is (a process's first touch of its memory costs more than later ones);
+the readers take turns, --repeats times, so that a busy machine slows all alike. Shown: the
+best and the median seconds of the read itself (imports left out), the best CPU seconds of the
+process's threads together, and the best time's ratio to OpenImageIO in bands, the reader the
+command line used before. Each reader's image is compared bit for bit with OpenImageIO's, on these
+files and on one of every mantissa and exponent (OpenImageIO's table of 2^(e - 136) is one float32
+step low at three exponents; Blender reads .hdr through OpenImageIO).
 """
 
 import argparse
 import glob
+import json
 import os
+import resource
+import statistics
+import subprocess
 import sys
 import time
 
@@ -23,7 +31,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from bench_end_to_end import SOURCE, benchmark_probe  # noqa: E402
+from bench_end_to_end import PROBES, SOURCE, benchmark_probe  # noqa: E402
 from machine import load_average, machine_report  # noqa: E402
 
 from addon.core.parallel import limit_threads, thread_count  # noqa: E402
@@ -35,9 +43,10 @@ BASELINE = "OpenImageIO, bands, all cores"
 def openimageio_reader(bands, threads):
     """OpenImageIO's ImageInput with its thread pool at ``threads`` (0: all cores), the image read
     whole or in bands of 64 scanlines into a preallocated float32 image."""
-    import OpenImageIO
 
     def read(path):
+        import OpenImageIO
+
         OpenImageIO.attribute("threads", threads)
         image = OpenImageIO.ImageInput.open(path)
         spec = image.spec()
@@ -56,12 +65,8 @@ def openimageio_reader(bands, threads):
 
 def ours(threads):
     def read(path):
-        before = thread_count()
         limit_threads(threads)
-        try:
-            return read_radiance(path)
-        finally:
-            limit_threads(before)
+        return read_radiance(path)
 
     return read
 
@@ -80,55 +85,100 @@ def imagecodecs_reader(path):
 
 
 def readers():
+    """Reader names and their functions, those whose package is missing left out."""
     found = {BASELINE: openimageio_reader(True, 0), "OpenImageIO, bands, 1 thread": openimageio_reader(True, 1),
              "OpenImageIO, whole, all cores": openimageio_reader(False, 0),
              "OpenImageIO, whole, 1 thread": openimageio_reader(False, 1)}
     found.update({f"ours, {threads} thread{'s' if threads > 1 else ''}": ours(threads)
                   for threads in range(1, thread_count() + 1)})
-    for name, module, reader in (("OpenCV", "cv2", opencv), ("imagecodecs", "imagecodecs", imagecodecs_reader)):
+    found.update({"OpenCV": opencv, "imagecodecs": imagecodecs_reader})
+    for name, module in (("OpenImageIO", "OpenImageIO"), ("OpenCV", "cv2"), ("imagecodecs", "imagecodecs")):
         try:
             __import__(module)
         except ImportError:
-            continue
-        found[name] = reader
+            found = {key: reader for key, reader in found.items() if not key.startswith(name)}
     return found
+
+
+def worker(name, path, compare_to):
+    """One read in this process: its seconds and CPU seconds, and whether the image is bit for bit
+    the one saved at ``compare_to`` (where given)."""
+    reader = readers()[name]
+    for module in ("OpenImageIO", "cv2", "imagecodecs"):  # imported before the clock starts
+        try:
+            __import__(module)
+        except ImportError:
+            pass
+    cpu, started = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+    pixels = reader(path)
+    seconds, after = time.perf_counter() - started, resource.getrusage(resource.RUSAGE_SELF)
+    same = bool(np.array_equal(pixels, np.load(compare_to))) if compare_to else None
+    print(json.dumps({"seconds": seconds, "cpu": after.ru_utime + after.ru_stime - cpu.ru_utime - cpu.ru_stime,
+                      "same": same}))
+
+
+def every_mantissa_and_exponent():
+    """A flat 256 x 256 .hdr whose row e holds the pixels (m, m, m, e), m = 0..255."""
+    path = os.path.join(PROBES, "every_mantissa_and_exponent.hdr")
+    exponents, mantissas = np.meshgrid(np.arange(256), np.arange(256), indexing="ij")
+    pixels = np.stack([mantissas, mantissas, mantissas, exponents], axis=-1).astype(np.uint8)
+    os.makedirs(PROBES, exist_ok=True)
+    with open(path, "wb") as handle:
+        handle.write(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 256 +X 256\n" + pixels.tobytes())
+    return path
+
+
+def measure(name, path, compare_to=""):
+    output = subprocess.run([sys.executable, os.path.abspath(__file__), "--worker", name, path, compare_to],
+                            check=True, capture_output=True, text=True).stdout
+    return json.loads(output.splitlines()[-1])
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="*", default=[8192], help="widths of the upsampled Grace")
-    parser.add_argument("--repeats", type=int, default=5, help="alternated reads of each file by each reader")
+    parser.add_argument("--repeats", type=int, default=7, help="reads of each file by each reader, taking turns")
     parser.add_argument("--no-1k", action="store_true", help="leave out ../shared/hdri/polyhaven_1k")
+    parser.add_argument("--worker", nargs=3, metavar=("READER", "PATH", "COMPARE_TO"), help=argparse.SUPPRESS)
     arguments = parser.parse_args()
-    files = [benchmark_probe(size, "hdr") for size in arguments.sizes]
-    if not arguments.no_1k:
-        files += sorted(glob.glob(os.path.join(os.path.dirname(os.path.dirname(SOURCE)), "polyhaven_1k", "*.hdr")))
-    found = readers()
+    if arguments.worker:
+        return worker(*arguments.worker)
+    groups = [(f"{size // 1024}K", [benchmark_probe(size, "hdr")]) for size in arguments.sizes]
+    small = sorted(glob.glob(os.path.join(os.path.dirname(os.path.dirname(SOURCE)), "polyhaven_1k", "*.hdr")))
+    if small and not arguments.no_1k:
+        groups.append((f"{len(small)} 1K files, together", small))
+    names = list(readers())
     loads = [load_average()]
-    identical = {name: all(np.array_equal(reader(path), found[BASELINE](path)) for path in files)
-                 for name, reader in found.items()}
-    best = {(name, path): float("inf") for name in found for path in files}
+    same = {name: True for name in names}
+    for path in [every_mantissa_and_exponent()] + [path for _, paths in groups for path in paths]:
+        reference = path + ".openimageio.npy"
+        np.save(reference, openimageio_reader(True, 0)(path))
+        for name in names:
+            same[name] &= measure(name, path, reference)["same"]
+        os.remove(reference)
+    runs = {(name, path): [] for name in names for _, paths in groups for path in paths}
     for _ in range(arguments.repeats):
-        for path in files:
-            for name, reader in found.items():
-                started = time.perf_counter()
-                reader(path)
-                best[name, path] = min(best[name, path], time.perf_counter() - started)
+        for _, paths in groups:
+            for path in paths:
+                for name in names:
+                    runs[name, path].append(measure(name, path))
         loads.append(load_average())
-    groups = [("8K" if size == 8192 else f"{size}", [path]) for size, path in zip(arguments.sizes, files)]
-    if len(files) > len(arguments.sizes):
-        groups.append((f"{len(files) - len(arguments.sizes)} 1K files, together", files[len(arguments.sizes):]))
     print(machine_report(loads))
-    print(f"best of {arguments.repeats} alternated reads, seconds (ratio to {BASELINE})\n")
-    print("| reader | " + " | ".join(name for name, _ in groups) + " | same float32 values as OpenImageIO |")
+    print(f"\n{arguments.repeats} reads of each file by each reader, taking turns, each in a process of its own. "
+          f"Seconds of the read: best (its ratio to {BASELINE}) / median; CPU seconds of all its threads, best.\n")
+    print("| reader | " + " | ".join(label for label, _ in groups) + " | same float32 values as OpenImageIO |")
     print("|---|" + "---|" * len(groups) + "---|")
-    for name in found:
+
+    def total(name, paths, key, pick):
+        return sum(pick([run[key] for run in runs[name, path]]) for path in paths)
+
+    for name in names:
         cells = []
         for _, paths in groups:
-            seconds = sum(best[name, path] for path in paths)
-            baseline = sum(best[BASELINE, path] for path in paths)
-            cells.append(f"{seconds:.3f} ({seconds / baseline:.2f})")
-        print(f"| {name} | " + " | ".join(cells) + f" | {'yes' if identical[name] else 'no'} |")
+            best, baseline = total(name, paths, "seconds", min), total(BASELINE, paths, "seconds", min)
+            cells.append(f"{best:.2f} ({best / baseline:.2f}) / {total(name, paths, 'seconds', statistics.median):.2f}"
+                         f"; CPU {total(name, paths, 'cpu', min):.2f}")
+        print(f"| {name} | " + " | ".join(cells) + f" | {'yes' if same[name] else 'no'} |")
 
 
 if __name__ == "__main__":

@@ -109,10 +109,11 @@ def corrupt(path, reason):
 
 
 def file_bytes(path, size):
-    """The file's bytes and one zero byte after them, in memory backed by huge pages where the
-    system has them (walking the packets of thousands of scanlines at once touches as many pages
-    at each step), and how many bytes were read."""
-    memory = mmap.mmap(-1, size + 1)
+    """The file's bytes and one zero byte after them, and how many bytes were read. They are read
+    into private memory backed by huge pages where the system has them: walking the packets of
+    thousands of scanlines at once touches as many places in the file at each step."""
+    private = {"flags": mmap.MAP_PRIVATE} if hasattr(mmap, "MAP_PRIVATE") else {}  # not shared memory, whose
+    memory = mmap.mmap(-1, size + 1, **private)  # pages are small
     if hasattr(mmap, "MADV_HUGEPAGE"):
         memory.madvise(mmap.MADV_HUGEPAGE)
     read = 0
@@ -225,7 +226,7 @@ class RunLengthScanlines:
                 position += PACKET_BYTES.take(code, out=packet_bytes)
                 np.minimum(position, limits, out=position)
             ends[walking] = position
-            going = (position < limits) & (data.take(position) != 0)
+            going = (position < limits) & (data.take(position, mode="clip") != 0)
             walking, limits, position = walking[going], limits[going], position[going]
             code, run_uses, packet_bytes = code[:len(walking)], run_uses[:len(walking)], packet_bytes[:len(walking)]
         return ends
