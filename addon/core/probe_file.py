@@ -6,9 +6,10 @@ row 0 at the top of the picture, before any validation (see probe.prepare_radian
 The size a file declares is checked against free memory before its pixels are read, and
 the libraries' own messages on stdout/stderr are silenced: every failure is one ProbeError.
 
-Why a decoder of our own for .hdr (measured, docs/measurements.md): spread over all cores it
-is faster than OpenImageIO, OpenCV and imagecodecs, it needs nothing but NumPy, and it gives
-the float32 values OpenImageIO gives, and so Blender, which reads .hdr through OpenImageIO.
+Why a decoder of our own for .hdr (measured, docs/measurements.md): it gives OpenImageIO's
+float32 values bit for bit, and so Blender's, which reads .hdr through OpenImageIO (OpenCV and
+imagecodecs do not); it needs nothing but NumPy; on one core it takes about OpenImageIO's time,
+and it spreads over all cores, where OpenImageIO decodes on one.
 """
 
 import contextlib

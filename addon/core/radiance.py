@@ -140,7 +140,7 @@ def decode(memory, size, pixels_at, target, room, path):
     decoded = decode_bands(scanlines_bands(scanlines, pieces, target))
     if decoded is None:  # rows would overwrite uses still to be read (scanlines of more than 5 W bytes)
         decode(memory, size, pixels_at, target, None, path)
-    elif not decoded:  # some scanline's bytes do not make its pixels: follow the file scanline by scanline
+    elif not decoded and fast:  # a walk ended at the next mark without its pixels: follow the file instead
         scanlines = RunLengthScanlines(memory, size, width, marks, room)
         decode_bands(scanlines_bands(scanlines, scanline_pieces(scanlines, pixels_at, height, path), target))
 
