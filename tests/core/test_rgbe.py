@@ -394,3 +394,35 @@ def test_a_band_held_up_does_not_lose_its_uses_to_the_rows_after_it(tmp_path, mo
     monkeypatch.setattr(radiance, "RunLengthScanlines", counted)
     assert_decodes_to(read_probe_pixels(path), rgbe)
     assert held and len(walks) == 1
+
+
+@given(mixed_files(), st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), min_size=1, max_size=4),
+       st.integers(0, 10**6))
+def test_damaged_files_decode_or_are_refused_in_one_line(tmp_path_factory, case, changes, cut):
+    """Bytes changed after the header, and the file maybe cut short: the reader gives an image of the
+    declared size or one ProbeError, never another exception or a hang, and where OpenImageIO
+    decodes the file the same way its pixels are OpenImageIO's."""
+    rgbe, kinds, orientation, columns = case
+    path = write_radiance(tmp_path_factory.mktemp("hdr") / "damaged.hdr", rgbe, orientation, columns,
+                          run_length=kinds)
+    data = bytearray(path.read_bytes())
+    start = data.index(b"X %d\n" % rgbe.shape[1]) + len(b"X %d\n" % rgbe.shape[1])
+    for offset, value in changes:
+        data[start + offset % (len(data) - start)] = value
+    path.write_bytes(bytes(data[:max(start, len(data) - cut % (len(data) - start + 1))]))
+    try:
+        pixels = read_probe_pixels(path)
+    except ProbeError as error:
+        assert "\n" not in str(error) and str(error).startswith(f"{path}: ")
+        return
+    assert pixels.shape == rgbe.shape[:2] + (3,) and pixels.dtype == np.float32
+    try:
+        OpenImageIO = __import__("OpenImageIO")
+    except ImportError:
+        return
+    image = OpenImageIO.ImageInput.open(str(path))
+    theirs = image.read_image(0, 0, 0, 3, "float") if image else None
+    if theirs is not None:
+        np.testing.assert_array_equal(pixels, as_shown(theirs, image.spec().get_int_attribute("Orientation", 1)))
+    if image:
+        image.close()
