@@ -26,6 +26,7 @@ per scanline, not per channel, which would double their work.
 """
 
 import bisect
+import errno
 import functools
 import math
 import mmap
@@ -35,7 +36,7 @@ import threading
 import numpy as np
 
 from .parallel import bands, in_threads, thread_count
-from .probe import ProbeError, allocate
+from .probe import ProbeError, allocate, out_of_memory
 
 HEADER_BYTES = 1 << 16  # the header and the resolution line must end within these
 RUN_LENGTH_WIDTHS = range(8, 0x8000)  # scanline widths that may be run-length encoded
@@ -66,15 +67,23 @@ def read_radiance(path):
     smallest = height * (4 + 8 * math.ceil(width / 127) if width in RUN_LENGTH_WIDTHS else 4 * width)
     if size - pixels_at < smallest:
         raise corrupt(path, f"{size - pixels_at} bytes cannot hold {height} scanlines of {width} pixels")
-    pixels = allocate((height, width, 3), np.float32, f"{path}: a {width}x{height} image")
+    what = f"{path}: a {width}x{height} image"
+    pixels = allocate((height, width, 3), np.float32, what)
     target = pixels[::-1] if flip_rows else pixels
     target = target[:, ::-1] if flip_columns else target
-    memory, size = file_bytes(path, size)
-    # The bytes' uses can wait in the first bytes of the image (byte i of the image for byte i of
-    # the file) while its rows are decoded from the last to the first (decode_bands): row r's
-    # floats start at 12 W r, past the uses of all rows before it (a scanline takes at most 5 W bytes).
-    room = pixels.reshape(-1).view(np.uint8)[:size + 2] if not flip_rows and size + 2 <= pixels.nbytes else None
-    decode(memory, size, pixels_at, target, room, path)
+    try:
+        memory, size = file_bytes(path, size)
+        # The bytes' uses can wait in the first bytes of the image (byte i of the image for byte i
+        # of the file) while its rows are decoded from the last to the first (decode_bands): row r's
+        # floats start at 12 W r, past the uses of all rows before it (a scanline takes at most 5 W bytes).
+        room = pixels.reshape(-1).view(np.uint8)[:size + 2] if not flip_rows and size + 2 <= pixels.nbytes else None
+        decode(memory, size, pixels_at, target, room, path)
+    except MemoryError:
+        raise out_of_memory(what, pixels.nbytes + size) from None
+    except OSError as error:
+        if error.errno != errno.ENOMEM:
+            raise
+        raise out_of_memory(what, pixels.nbytes + size) from None
     return pixels
 
 

@@ -426,3 +426,21 @@ def test_damaged_files_decode_or_are_refused_in_one_line(tmp_path_factory, case,
         np.testing.assert_array_equal(pixels, as_shown(theirs, image.spec().get_int_attribute("Orientation", 1)))
     if image:
         image.close()
+
+
+@pytest.mark.parametrize("failure", [MemoryError(), OSError(12, "Cannot allocate memory")])
+def test_no_memory_for_the_files_bytes_is_one_line(tmp_path, monkeypatch, failure):
+    """The image fits in memory but the file's bytes, read after it, do not: the message names the file
+    and what the two need, 24 x 2 x 3 x 4 bytes and the file's."""
+    from addon.core import radiance
+
+    path = write_radiance(tmp_path / "a.hdr", np.full((2, 24, 4), 130, np.uint8))
+
+    def no_memory(*arguments, **options):
+        raise failure
+
+    monkeypatch.setattr(radiance.mmap, "mmap", no_memory)
+    with pytest.raises(ProbeError) as error:
+        read_probe_pixels(path)
+    assert str(error.value) == (f"{path}: a 24x2 image needs {(576 + path.stat().st_size) / 2**30:.2f} GiB of memory, "
+                                "more than is free; use a smaller image or free memory")
