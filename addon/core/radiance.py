@@ -28,7 +28,6 @@ per scanline, not per channel, which would double their work.
 import bisect
 import errno
 import functools
-import math
 import mmap
 import re
 import threading
@@ -64,9 +63,6 @@ def read_radiance(path):
         head = handle.read(HEADER_BYTES)
         size = handle.seek(0, 2)
     width, height, flip_rows, flip_columns, pixels_at = read_header(path, head)
-    smallest = height * (4 + 8 * math.ceil(width / 127) if width in RUN_LENGTH_WIDTHS else 4 * width)
-    if size - pixels_at < smallest:
-        raise corrupt(path, f"{size - pixels_at} bytes cannot hold {height} scanlines of {width} pixels")
     what = f"{path}: a {width}x{height} image"
     pixels = allocate((height, width, 3), np.float32, what)
     target = pixels[::-1] if flip_rows else pixels

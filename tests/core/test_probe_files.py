@@ -285,7 +285,7 @@ def test_an_image_too_large_for_free_memory_is_refused_before_converting(monkeyp
     (b"P6 hello", "not an OpenEXR or Radiance"),
     (b"#?RADIANCE\nFORMAT=32-bit_rle_xyze\n\n-Y 2 +X 4\n", "unsupported Radiance format"),
     (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 2 +X 4\n\x01", "truncated or corrupt"),
-    (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 32000 +X 2000000\n", "truncated or corrupt"),
+    (b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 32000 +X 2000000\n", "a 2000000x32000 image needs 715.26 GiB"),
     (b"v/1\x01garbage", "not a readable EXR file"),
 ])
 def test_broken_files_give_one_clear_error(tmp_path, capfd, content, message):
