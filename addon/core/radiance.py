@@ -277,7 +277,7 @@ class RunLengthScanlines:
 
     def channels(self, lanes):
         """The channel planes of the chained scanlines ``lanes``, each byte repeated as often as it
-        is used, or None if that does not make 4 W pixels of each."""
+        is used, or None if that does not make 4 W pixels a scanline in all."""
         base, stop = self.starts[lanes.start], self.ends[lanes.stop - 1]
         planes = np.repeat(self.data[base:stop], self.uses[base:stop])
         if planes.size != (lanes.stop - lanes.start) * 4 * self.width:
