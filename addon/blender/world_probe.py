@@ -60,6 +60,15 @@ MATH = {"ADD": (2, operator.add), "SUBTRACT": (2, operator.sub), "MULTIPLY": (2,
         "GREATER_THAN": (2, lambda a, b: float(a > b)), "ABSOLUTE": (1, abs)}
 
 
+class NotAnHdriChain(ProbeError):
+    """A Background colour that is not an Environment Texture (through colour nodes evaluated on its
+    pixels) nor a fixed colour: lamps for it need the world baked to a map first."""
+
+    def __init__(self, message, node):
+        super().__init__(message)
+        self.node = node
+
+
 @dataclass(frozen=True)
 class ValueHolder:
     """Where one number the lights depend on is stored, for drivers: component ``index`` (None
@@ -149,8 +158,8 @@ def find_world_probe(world):
             (hdris if strength > 0.0 else unlit).append(hdri)
             continue
         if color.node is not None and color.node.type != "RGB":
-            raise ProbeError(f"{label} gets its color from '{color.node.name}' ({color.node.bl_label}); only an "
-                             "Environment Texture or a fixed colour can be turned into lights")
+            raise NotAnHdriChain(f"{label} gets its color from '{color.node.name}' ({color.node.bl_label}); only an "
+                                 "Environment Texture or a fixed colour can be turned into lights", color.node)
         rgb = np.asarray(_constant(background.inputs["Color"], groups, f"{label} Color")[:3])
         if np.any(rgb < 0.0):
             raise ProbeError(f"{label} has a negative Color {tuple(rgb.tolist())}: negative light cannot be "
