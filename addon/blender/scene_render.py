@@ -11,9 +11,10 @@ import time
 import bpy
 
 from ..blender.lamps import constellation_document
+from ..core.output_file import replacing
 from ..core.probe import ProbeError
 from ..core.probe_file import native_output_silenced
-from .world_probe import find_world_probe, read_file_image
+from .world_probe import NotAnHdriChain, find_world_probe, read_file_image
 
 
 class RenderFailure(Exception):
@@ -34,12 +35,15 @@ def blender_message(error):
     return str(error).strip().removeprefix("Error: ")
 
 
-def check_world(scene, probe_path, rotation_deg):
-    """RenderFailure or ProbeError unless ``probe_path`` goes into the scene's world as every render puts it
-    there, and the add-on's operator finds it lighting that world. Only this copy of the file changes: every
-    render opens the file afresh."""
-    set_probe(scene, probe_path, rotation_deg)
-    find_world_probe(scene.world)
+def check_world(scene, probe, rotation_deg):
+    """RenderFailure or ProbeError unless ``probe`` (an image file, or a world of a .blend: its file and name) goes
+    into the scene's world as every render puts it there, and the add-on's operator finds it lighting that
+    world. Only this copy of the file changes: every render opens the file afresh."""
+    put_probe(scene, probe, rotation_deg)
+    try:
+        find_world_probe(scene.world)
+    except NotAnHdriChain:
+        pass  # the operator bakes such a world
 
 
 def read_image_file(path):
@@ -88,6 +92,14 @@ def mapping_node(world, environment):
     return mapping
 
 
+def put_probe(scene, probe, rotation_deg):
+    """Light the scene with ``probe``: an image file (set_probe) or a (.blend file, world name) pair (set_world)."""
+    if isinstance(probe, tuple):
+        set_world(scene, *probe)
+    else:
+        set_probe(scene, probe, rotation_deg)
+
+
 def set_probe(scene, probe_path, rotation_deg):
     """Light the world with ``probe_path`` seen through a Mapping rotation (XYZ Euler, degrees)."""
     environment = environment_node(scene.world)
@@ -100,6 +112,62 @@ def set_probe(scene, probe_path, rotation_deg):
     environment.image = image
     mapping = mapping_node(scene.world, environment)
     mapping.inputs["Rotation"].default_value = [math.radians(angle) for angle in rotation_deg]
+
+
+def blend_world_names(blend_path):
+    """The names of the worlds in the .blend file at ``blend_path``; RenderFailure where Blender cannot read it."""
+    try:
+        with bpy.data.libraries.load(blend_path) as (source, _):
+            return list(source.worlds)
+    except OSError as error:
+        raise RenderFailure(f"Blender cannot open {blend_path} ({blender_message(error)})") from None
+
+
+def set_world(scene, blend_path, world_name):
+    """Light the scene with world ``world_name`` appended from ``blend_path``; RenderFailure where it is not there."""
+    try:
+        with bpy.data.libraries.load(blend_path, link=False) as (source, target):
+            if world_name not in source.worlds:
+                raise RenderFailure(f"{blend_path} has no world '{world_name}'"
+                                    + (f" (it has {', '.join(repr(name) for name in source.worlds)})"
+                                       if source.worlds else " (it has none)"))
+            target.worlds = [world_name]
+    except OSError as error:
+        raise RenderFailure(f"Blender cannot open {blend_path} ({blender_message(error)})") from None
+    scene.world = target.worlds[0]
+
+
+def physical_sky_type():
+    """This Blender's physical sky model with a sun disc: MULTIPLE_SCATTERING from 5.0, NISHITA before."""
+    types = [item.identifier for item in bpy.types.ShaderNodeTexSky.bl_rna.properties["sky_type"].enum_items]
+    return next(sky for sky in ("MULTIPLE_SCATTERING", "NISHITA") if sky in types)
+
+
+def write_sky_worlds(path, suns):
+    """Write a .blend at ``path`` holding one world per (name, elevation, rotation) of ``suns`` (degrees):
+    Blender's physical Sky Texture with its sun disc, into a Background of strength 1."""
+    worlds = set()
+    try:
+        for name, elevation, rotation in suns:
+            world = bpy.data.worlds.new(name)
+            worlds.add(world)
+            if bpy.app.version < (5, 0, 0):
+                world.use_nodes = True
+            tree = world.node_tree
+            tree.nodes.clear()
+            sky = tree.nodes.new("ShaderNodeTexSky")
+            sky.sky_type = physical_sky_type()
+            sky.sun_disc = True
+            sky.sun_elevation, sky.sun_rotation = math.radians(elevation), math.radians(rotation)
+            background = tree.nodes.new("ShaderNodeBackground")
+            output = tree.nodes.new("ShaderNodeOutputWorld")
+            tree.links.new(sky.outputs["Color"], background.inputs["Color"])
+            tree.links.new(background.outputs["Background"], output.inputs["Surface"])
+        with replacing(path, suffix=".blend") as temporary:
+            bpy.data.libraries.write(temporary, worlds, fake_user=True)
+    finally:
+        for world in worlds:
+            bpy.data.worlds.remove(world)
 
 
 def eevee_engine_id():

@@ -23,7 +23,7 @@ from .. import cluster
 from ..core.light_list import write_json_atomically
 from ..core.output_file import write_bytes_atomically
 from . import pipe
-from .model import new_entry, output_stem
+from .model import new_entry, output_stem, probe_file, with_probe_file
 
 RENDER_RETRIES = 1  # a render process that died (Blender crashed) is started again and the task tried once more
 SAME_ENVIRONMENT = "start every worker and this client from one environment and checkout"
@@ -90,11 +90,12 @@ def render_task(job, scene_data, probe_data):
     import distributed
 
     start = time.perf_counter()
+    variant = job["variant"]
     threads = job["threads"].get(socket.gethostname(), 0)
     where = {"worker": distributed.get_worker().address, "host": socket.gethostname(), "threads": threads}
     try:
         scene = cluster.local_copy(*job["scene"], scene_data)
-        probe = cluster.local_copy(*job["probe"], probe_data)
+        probe = with_probe_file(variant.probe, cluster.local_copy(*job["probe"], probe_data))
     except cluster.InputCacheError as error:  # a result, not an exception: one line, and not tried again
         return not_rendered(where, str(error))
     copied = time.perf_counter()
@@ -104,7 +105,6 @@ def render_task(job, scene_data, probe_data):
         return not_rendered(where, f"this worker runs Blender {found['blender']} with add-on code {found['code']}, "
                                    f"the run Blender {job['expected']['blender']} with {job['expected']['code']}; "
                                    f"{SAME_ENVIRONMENT}")
-    variant = job["variant"]
     try:
         result = process.render({"variant": dataclasses.replace(variant, probe=probe), "probe": variant.probe,
                                  "settings": dataclasses.replace(job["settings"], scene=scene),
@@ -142,7 +142,7 @@ def render_on_cluster(todo, settings, options, results, labels, progress, resolu
 
         def submit(variant):
             scene_name, scene_sha256, scene_data = inputs.use(settings.scene)
-            probe_name, probe_sha256, probe_data = inputs.use(variant.probe)
+            probe_name, probe_sha256, probe_data = inputs.use(probe_file(variant.probe))
             job = {"variant": variant, "settings": settings, "label": labels[variant.probe],
                    "scene": (scene_name, scene_sha256), "probe": (probe_name, probe_sha256), "threads": threads,
                    "expected": {"blender": blender, "code": code}}
@@ -153,7 +153,7 @@ def render_on_cluster(todo, settings, options, results, labels, progress, resolu
 
         def finished(variant, future):
             inputs.done(settings.scene)
-            inputs.done(variant.probe)
+            inputs.done(probe_file(variant.probe))
             entry = new_entry(variant, resolution)
             if future.status == "finished":
                 start = time.perf_counter()

@@ -28,13 +28,38 @@ DEFAULT_HORIZON_SPLIT = "no"  # the add-on's default
 MATERIALS = ("scene", "diffuse")
 DIFFUSE_ALBEDO = 0.7  # --materials diffuse: every material a grey Lambertian of the course's matte albedo
 REFERENCE_SEED = 1
+WORLD_IN_BLEND = re.compile(r"^(.*?\.blend):(.+)$", re.DOTALL | re.IGNORECASE)  # FILE.blend:WORLD
 IDENTITY = ("probe", "engine", "method", "split", "horizon_split", "shadow_softness", "angle_scale", "reflections",
             "count", "samples")  # one render's key
 
 
+def world_in_blend(probe):
+    """(FILE.blend, WORLD) where a probe names a world in a .blend file ("FILE.blend:WORLD"), else None
+    for a probe image."""
+    found = WORLD_IN_BLEND.match(probe)
+    return (found.group(1), found.group(2)) if found else None
+
+
+def world_probe_name(blend_path, world_name):
+    """The probe that is world ``world_name`` of ``blend_path``: "FILE.blend:WORLD"."""
+    return f"{blend_path}:{world_name}"
+
+
+def probe_file(probe):
+    """The file a probe is read from: its image, or the .blend holding its world."""
+    world = world_in_blend(probe)
+    return world[0] if world else probe
+
+
+def with_probe_file(probe, path):
+    """The same probe read from ``path``, a copy of its file (a cluster worker's)."""
+    world = world_in_blend(probe)
+    return world_probe_name(path, world[1]) if world else path
+
+
 @dataclass(frozen=True)
 class Variant:
-    probe: str
+    probe: str  # an image file, or "FILE.blend:WORLD" (world_in_blend)
     engine: str  # an ENGINES key; the reference is always Cycles
     method: str  # a RENDER_METHODS name
     count: Optional[int]  # lamps only
@@ -70,7 +95,7 @@ class RenderSettings:
 def plan(options):
     """Every render the options ask for, each probe's reference first (the others are measured against it)."""
     variants = []
-    for probe in options.hdri:
+    for probe in options.probes:
         variants.append(Variant(probe, "CYCLES", "reference", None, options.reference_samples))
         for engine in options.engines:
             world_samples = options.world_samples if engine == "CYCLES" else [options.samples]
@@ -200,15 +225,34 @@ def regions_order(key):
 
 def probe_names(probes):
     """How tables and progress lines name each probe: its file name, or as much of its path as
-    tells it from the others ("a/probes/sky.hdr" and "b/probes/sky.hdr")."""
-    return {probe: "/".join(tail) for probe, tail in zip(probes, distinguishing_tails(probes, 1))}
+    tells it from the others ("a/probes/sky.hdr" and "b/probes/sky.hdr"); a world by its .blend
+    and name ("scenes.blend:Sky")."""
+    tails = distinguishing_tails([_probe_as_path(probe) for probe in probes], 1)
+    names = {}
+    for probe, tail in zip(probes, tails):
+        world = world_in_blend(probe)
+        if world is not None:
+            tail = tail if len(tail) > 1 else [os.path.basename(world[0])] + tail
+            tail = tail[:-2] + [f"{tail[-2]}:{tail[-1]}"]
+        names[probe] = "/".join(tail)
+    return names
+
+
+def _probe_as_path(probe, suffix=True):
+    """A world "a/scenes.blend:Sky" as if it were a file "a/scenes.blend/Sky" (without ``suffix``,
+    "a/scenes/Sky"), so that paths tell worlds apart as they tell images apart."""
+    world = world_in_blend(probe)
+    if world is None:
+        return probe if suffix else os.path.splitext(probe)[0]
+    blend = world[0] if suffix else os.path.splitext(world[0])[0]
+    return os.path.join(blend, world[1].replace(os.sep, "_"))
 
 
 def probe_labels(probes):
     """A file-name-safe label for each probe, unique even on a case-insensitive file system: its
     folder and name ("world-forest", "probulator-grace"), with more parent folders where two
     probes would share one, and a hash of the path where nothing else tells them apart."""
-    stems = [os.path.splitext(probe)[0] for probe in probes]
+    stems = [_probe_as_path(probe, suffix=False) for probe in probes]
     labels = [re.sub(r"[^A-Za-z0-9_.-]+", "_", "-".join(part for part in tail if part))
               for tail in distinguishing_tails(stems, 2)]
     folded = [label.lower() for label in labels]

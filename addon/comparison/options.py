@@ -11,11 +11,12 @@ import sys
 import tempfile
 
 from ..arguments import OneLineParser, angle_scale, choice_of, percent, positive_int
-from ..blender.scene_render import RenderFailure, check_world, open_scene, read_image_file
+from ..blender.scene_render import (RenderFailure, blend_world_names, check_world, open_scene, read_image_file,
+                                     write_sky_worlds)
 from ..cluster import add_cluster_options, cluster_option_problem
 from ..core.probe import ProbeError, prepare_radiance
 from .model import (DEFAULT_ANGLE_SCALE, DEFAULT_HORIZON_SPLIT, DEFAULT_SHADOWS, DIFFUSE_ALBEDO, ENGINES,
-                    HORIZON_SPLITS, LAMP_METHODS, MATERIALS, REFLECTIONS, SHADOWS)
+                    HORIZON_SPLITS, LAMP_METHODS, MATERIALS, REFLECTIONS, SHADOWS, world_in_blend, world_probe_name)
 
 DEFAULT_PROBES = ("forest.exr", "sunset.exr")  # bundled with every Blender: runs on a fresh machine
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -86,6 +87,13 @@ def build_parser():
                         help="lat-long probes (EXR, Radiance .hdr or any image Blender reads) to compare, each in "
                              "turn as the world, each checked before anything renders (default: Blender's bundled "
                              f"{' and '.join(DEFAULT_PROBES)})")
+    parser.add_argument("--world", nargs="+", metavar="FILE.blend:WORLD",
+                        help="worlds of .blend files to compare as they are (a Sky Texture, a procedural or graded "
+                             "world: the lamps bake it first), each in turn as the scene's world, beside any --hdri")
+    parser.add_argument("--sky", nargs=2, type=float, action="append", metavar=("ELEVATION", "ROTATION"),
+                        help="a world of Blender's physical Sky Texture with its sun at ELEVATION degrees above the "
+                             "horizon, turned ROTATION degrees about the up axis (written to OUT/worlds/sky.blend); "
+                             "repeat for several suns, e.g. --sky 20 45 --sky 60 0")
     parser.add_argument("--counts", nargs="+", type=positive_int, default=[4, 16, 64, 256], metavar="N",
                         help="lamp constellation sizes (default: 4 16 64 256)")
     parser.add_argument("--lamp-methods", nargs="+", choices=LAMP_METHODS, default=["median-cut"],
@@ -168,7 +176,10 @@ def parse_options(argv, default_probe_folder=None, default_scene=None):
 
 
 def check_options(options, default_probe_folder, default_scene):
-    if options.hdri is None:
+    worlds, skies = options.world or [], options.sky or []
+    if options.hdri is None and (worlds or skies):
+        options.hdri = []
+    elif options.hdri is None:
         if default_probe_folder is None:
             raise OptionError("no --hdri given and no bundled Blender HDRIs to fall back on")
         options.hdri = [os.path.join(default_probe_folder, name) for name in DEFAULT_PROBES]
@@ -180,6 +191,15 @@ def check_options(options, default_probe_folder, default_scene):
     check_file("--scene", options.scene, "a .blend file")
     if not all(math.isfinite(angle) for angle in options.rotation):
         raise OptionError(f"--rotation: {' '.join(f'{a:g}' for a in options.rotation)} is not three finite angles")
+    if any(options.rotation) and (worlds or skies):
+        raise OptionError("--rotation turns the --hdri probes through the scene's Mapping node; a --world keeps "
+                          "its own orientation and a --sky has its ROTATION: compare them in a run of their own")
+    worlds = [check_world_option(world) for world in worlds]
+    check_distinct_worlds(worlds)
+    for elevation, rotation in skies:
+        if not (-90.0 <= elevation <= 90.0 and math.isfinite(rotation)):
+            raise OptionError(f"--sky {elevation:g} {rotation:g}: the elevation must be between -90 and 90 degrees "
+                              "and the rotation a finite number of degrees")
     options.counts = sorted(set(options.counts))
     options.lamp_methods = [m for m in LAMP_METHODS if m in options.lamp_methods]
     options.shadow_softness = [s for s in SHADOWS if s in options.shadow_softness]
@@ -198,9 +218,14 @@ def check_options(options, default_probe_folder, default_scene):
         raise OptionError(problem)
     for path in options.hdri:
         check_probe(path, options.counts[-1])
-    check_scene(options.scene, options.hdri[0], options.rotation)
+    for probe in options.hdri[:1] + worlds:
+        check_scene(options.scene, probe, options.rotation)
     options.out = os.path.abspath(options.out)
     check_writable_folder(options.out)
+    skies = sky_worlds(skies, os.path.join(options.out, "worlds", "sky.blend")) if skies else []
+    for probe in skies:
+        check_scene(options.scene, probe, options.rotation)
+    options.probes = options.hdri + worlds + skies
 
 
 def check_file(option, path, kind):
@@ -222,13 +247,58 @@ def check_distinct_files(paths):
             raise OptionError(f"--hdri: {path} is the same file as {earlier}")
 
 
+def check_world_option(world):
+    """The probe of a --world FILE.blend:WORLD, its file made absolute; OptionError where it names no such world."""
+    found = world_in_blend(world)
+    if found is None:
+        raise OptionError(f"--world: {world} is not FILE.blend:WORLD (a .blend file, a colon and a world's name)")
+    path = os.path.abspath(found[0])
+    check_file("--world", path, "a .blend file")
+    try:
+        names = blend_world_names(path)
+    except RenderFailure as failure:
+        raise OptionError(f"--world: {failure}") from None
+    if found[1] not in names:
+        raise OptionError(f"--world: {path} has no world '{found[1]}'"
+                          + (f"; it has {', '.join(repr(name) for name in names)}" if names else "; it has none"))
+    return world_probe_name(path, found[1])
+
+
+def check_distinct_worlds(worlds):
+    """Refuse a world given twice, also through another name of its .blend file."""
+    for index, world in enumerate(worlds):
+        path, name = world_in_blend(world)
+        for other in worlds[:index]:
+            other_path, other_name = world_in_blend(other)
+            if other_name == name and os.path.samefile(other_path, path):
+                raise OptionError(f"--world: {world} is given twice" if other == world else
+                                  f"--world: {world} is the same world as {other}")
+
+
+def sky_worlds(skies, path):
+    """The probes of the --sky suns (elevation, rotation), written as worlds of the .blend file at ``path``."""
+    names = list(dict.fromkeys(f"Sky e{elevation:g} r{rotation:g}" for elevation, rotation in skies))
+    suns = {f"Sky e{elevation:g} r{rotation:g}": (elevation, rotation) for elevation, rotation in skies}
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        write_sky_worlds(path, [(name, *suns[name]) for name in names])
+    except OSError as error:
+        raise OptionError(f"--sky: cannot write {path} ({error.strerror or error})") from None
+    return [world_probe_name(path, name) for name in names]
+
+
 def check_scene(path, probe, rotation):
     """Refuse a scene that Blender cannot open, or whose world cannot hold ``probe`` or give the lamps their
     light: every render, or every lamp render, would fail on it."""
     try:
-        check_world(open_scene(path), probe, rotation)
-    except (RenderFailure, ProbeError) as failure:
+        scene = open_scene(path)
+    except RenderFailure as failure:
         raise OptionError(f"--scene: {path}: {failure}") from None
+    world = world_in_blend(probe)
+    try:
+        check_world(scene, world or probe, rotation)
+    except (RenderFailure, ProbeError) as failure:
+        raise OptionError(f"--world: {probe}: {failure}" if world else f"--scene: {path}: {failure}") from None
 
 
 def check_probe(path, most_lamps):

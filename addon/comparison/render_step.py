@@ -20,7 +20,8 @@ from ..arguments import OneLineParser, angle_scale, choice_of, finite_number, pe
 from ..blender import scene_render
 from ..core.light_list import write_json_atomically
 from .model import (DIFFUSE_ALBEDO, ENGINES, HORIZON_SPLITS, LAMP_METHODS, MATERIALS, REFLECTIONS, RENDER_METHODS,
-                    SHADOWS, RenderSettings, Variant, new_entry, output_stem, probe_labels)
+                    SHADOWS, RenderSettings, Variant, new_entry, output_stem, probe_file, probe_labels,
+                    with_probe_file, world_in_blend)
 
 
 def build_parser():
@@ -32,7 +33,8 @@ def build_parser():
         epilog="Example: python addon/compare.py render --hdri forest.exr --method lamps --count 16 --samples 16 "
                "--out out/one")
     parser.add_argument("--scene", required=True, metavar="BLEND", help="the scene to render")
-    parser.add_argument("--hdri", required=True, metavar="PATH", help="the probe (EXR or Radiance .hdr)")
+    parser.add_argument("--hdri", required=True, metavar="PATH",
+                        help="the probe: an image (EXR, Radiance .hdr) or a world of a .blend, FILE.blend:WORLD")
     parser.add_argument("--engine", type=choice_of(ENGINES, "engine"), default="CYCLES",
                         help=f"one of {', '.join(ENGINES)}")
     parser.add_argument("--method", choices=RENDER_METHODS, required=True,
@@ -67,10 +69,11 @@ def parse_render(argv):
         parser.error("--angle-scale: only region and spread shadows have an angle to scale")
     if arguments.method == "reference" and arguments.engine != "CYCLES":
         parser.error("--engine: the reference is always a Cycles render")
-    for name in ("hdri", "scene"):
-        setattr(arguments, name, os.path.abspath(getattr(arguments, name)))
-        if not os.path.isfile(getattr(arguments, name)):
-            parser.error(f"--{name}: no such file: {getattr(arguments, name)}")
+    arguments.hdri = with_probe_file(arguments.hdri, os.path.abspath(probe_file(arguments.hdri)))
+    arguments.scene = os.path.abspath(arguments.scene)
+    for name, path in (("hdri", probe_file(arguments.hdri)), ("scene", arguments.scene)):
+        if not os.path.isfile(path):
+            parser.error(f"--{name}: no such file: {path}")
     soft = arguments.shadow_softness != "hard"
     variant = Variant(arguments.hdri, arguments.engine, arguments.method, arguments.count if lamps else None,
                       arguments.samples, arguments.split if lamps else None,
@@ -102,7 +105,7 @@ def render_variant(variant, settings, out, label, threads=0):
     """Render one variant from a fresh load of the scene into renders/``label``/; its results.json
     entry (without metrics). ``threads``: the render threads, 0 for the scene's own setting."""
     scene = scene_render.open_scene(settings.scene)
-    scene_render.set_probe(scene, variant.probe, settings.rotation)
+    scene_render.put_probe(scene, world_in_blend(variant.probe) or variant.probe, settings.rotation)
     if settings.materials == "diffuse":
         scene_render.make_materials_diffuse(scene, DIFFUSE_ALBEDO)
     scene_render.configure_render(scene, variant.engine, variant.samples, settings.resolution_percent, variant.seed,
@@ -149,10 +152,10 @@ def render_job(job):
             if fields.get("lights"):
                 with open(os.path.join(folder, fields["lights"]), encoding="utf-8") as stream:
                     lights = json.load(stream)
-                if lights["source"]["path"] == variant.probe:
-                    lights["source"]["path"] = job["probe"]
+                if lights["source"]["path"] == probe_file(variant.probe):
+                    lights["source"]["path"] = probe_file(job["probe"])
         else:
-            failure = failure.replace(variant.probe, job["probe"])
+            failure = failure.replace(probe_file(variant.probe), probe_file(job["probe"]))
         return {"fields": fields, "failure": failure, "exr": exr, "lights": lights, "seconds": seconds}
     finally:
         shutil.rmtree(folder, ignore_errors=True)

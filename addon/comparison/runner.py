@@ -26,7 +26,7 @@ from . import imaging, report
 from .distributed import render_on_cluster
 from .metrics import error_metrics, flip_left_out
 from .model import (ENGINES, RESULTS, RenderSettings, entry_key, is_results_document, new_entry, plan, probe_labels,
-                    probe_names, regions_key, row_name, row_of, row_order, upgraded)
+                    probe_names, regions_key, row_name, row_of, row_order, upgraded, world_in_blend)
 from .render_step import attempt_render
 
 RENDER_SETTINGS = ("scene", "resolution", "rotation", "materials")
@@ -40,7 +40,7 @@ class Results:
         self.ledger = Ledger(folder, RESULTS, "comparison run")
         self.path = self.ledger.path
         self.settings = settings
-        self.probe_order = {probe: index for index, probe in enumerate(probes)}  # as given to --hdri
+        self.probe_order = {probe: index for index, probe in enumerate(probes)}  # --hdri, then --world and --sky
         self.document = {"scene": settings["scene"], "settings": settings, "probes": [], "renders": []}
 
     def load(self, force):
@@ -67,7 +67,7 @@ class Results:
                             for other in self.document["renders"]))
 
     def probes(self):
-        """Every probe of this run and of the renders taken over, in --hdri order first."""
+        """Every probe of this run and of the renders taken over, in this run's order first."""
         return list(dict.fromkeys(list(self.probe_order) + [entry["probe"] for entry in self.document["renders"]]))
 
     def find(self, key):
@@ -136,7 +136,7 @@ def run(options, stream=sys.stderr):
     scene = scene_render.open_scene(options.scene)
     scene_render.configure_render(scene, "CYCLES", options.reference_samples, options.resolution_percent)
     resolution = scene_render.render_resolution(scene)
-    results = Results(options.out, run_settings(options, resolution), options.hdri)
+    results = Results(options.out, run_settings(options, resolution), options.probes)
     with results.ledger.held():
         results.load(options.force)
         results.document["date"] = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
@@ -291,6 +291,9 @@ def draw_overlays(summary, lamp_entries, documents, out, stream):
     """The probe's regions and lamps, one PNG per way of placing them and N, into ``summary``'s overlays:
     {"median-cut" or "median-cut+horizon": {count: png}}."""
     probe = summary["path"]
+    if world_in_blend(probe) is not None:
+        summary["overlay_error"] = "the lamps of a world from a .blend are cut from its bake, which is not kept"
+        return
     try:
         radiance = prepare_radiance(scene_render.read_image_file(probe), name=probe)
     except (ProbeError, OSError) as error:

@@ -1,0 +1,136 @@
+"""Worlds of .blend files (--world FILE.blend:WORLD) and physical skies (--sky) as the comparison's probes."""
+
+import math
+import subprocess
+import sys
+
+import bpy
+import numpy as np
+import pytest
+
+from addon.blender import scene_render
+from addon.comparison.model import (probe_file, probe_labels, probe_names, with_probe_file, world_in_blend,
+                                    world_probe_name)
+from addon.comparison.options import parse_options
+
+from tests.exr_files import write_exr
+
+from .conftest import SCENE
+
+
+def refused(capsys, argv):
+    with pytest.raises(SystemExit) as stop:
+        parse_options(argv)
+    assert stop.value.code == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("compare: error: ")
+    return lines[0].removeprefix("compare: error: ")
+
+
+@pytest.fixture
+def worlds_blend(tmp_path):
+    """A .blend holding two worlds: 'Grey' (a fixed colour) and 'Ramp' (a gradient by a Color Ramp)."""
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    grey = bpy.data.worlds.new("Grey")
+    ramp = bpy.data.worlds.new("Ramp")
+    for world in (grey, ramp):
+        if bpy.app.version < (5, 0, 0):
+            world.use_nodes = True
+    grey.node_tree.nodes["Background"].inputs["Color"].default_value = (0.5, 0.5, 0.5, 1.0)
+    tree = ramp.node_tree
+    gradient = tree.nodes.new("ShaderNodeTexGradient")
+    tree.links.new(gradient.outputs["Color"], tree.nodes["Background"].inputs["Color"])
+    path = tmp_path / "worlds.blend"
+    bpy.data.libraries.write(str(path), {grey, ramp}, fake_user=True)
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    return path
+
+
+def test_a_world_probe_names_its_blend_file_and_world():
+    assert world_in_blend("/a/b/scenes.blend:Sky") == ("/a/b/scenes.blend", "Sky")
+    assert world_in_blend("/a/scenes.BLEND:Night: late") == ("/a/scenes.BLEND", "Night: late")
+    assert world_in_blend("/a/probe.exr") is None and world_in_blend("/a/x.blend") is None
+    assert world_probe_name("/a/s.blend", "Sky") == "/a/s.blend:Sky"
+    assert probe_file("/a/s.blend:Sky") == "/a/s.blend" and probe_file("/a/p.hdr") == "/a/p.hdr"
+    assert with_probe_file("/a/s.blend:Sky", "/cache/1f3") == "/cache/1f3:Sky"
+    assert with_probe_file("/a/p.hdr", "/cache/1f3") == "/cache/1f3"
+
+
+def test_world_probes_get_names_and_labels_that_tell_them_apart():
+    probes = ["/p/forest.exr", "/x/scenes.blend:Sky", "/x/scenes.blend:Night", "/y/scenes.blend:Sky"]
+    assert probe_names(probes) == {"/p/forest.exr": "forest.exr", "/x/scenes.blend:Sky": "x/scenes.blend:Sky",
+                                   "/x/scenes.blend:Night": "scenes.blend:Night",
+                                   "/y/scenes.blend:Sky": "y/scenes.blend:Sky"}
+    labels = probe_labels(probes)
+    assert labels["/x/scenes.blend:Night"] == "scenes-Night" and labels["/p/forest.exr"] == "p-forest"
+    assert len({label.lower() for label in labels.values()}) == len(probes)
+    assert labels["/x/scenes.blend:Sky"] == "x-scenes-Sky"
+
+
+def test_worlds_are_checked_and_follow_the_hdris(worlds_blend, tmp_path, capsys):
+    probe = write_exr(tmp_path / "probe.exr", np.ones((16, 32, 3)))
+    options = parse_options(["--hdri", probe, "--world", f"{worlds_blend}:Ramp",
+                             "--scene", SCENE, "--out", str(tmp_path / "out")])
+    assert options.probes == [str(probe), f"{worlds_blend}:Ramp"]
+    alone = parse_options(["--world", f"{worlds_blend}:Ramp", "--scene", SCENE, "--out", str(tmp_path / "out")])
+    assert alone.hdri == [] and alone.probes == [f"{worlds_blend}:Ramp"]
+
+
+@pytest.mark.parametrize("world, message", [
+    ("{blend}:Sky", "--world: {blend} has no world 'Sky'; it has 'Grey', 'Ramp'"),
+    ("{blend}", "--world: {blend} is not FILE.blend:WORLD (a .blend file, a colon and a world's name)"),
+    ("{missing}:Grey", "--world: no such file: {missing}"),
+])
+def test_a_bad_world_is_refused_in_one_line(worlds_blend, tmp_path, capsys, world, message):
+    fields = {"blend": worlds_blend, "missing": tmp_path / "missing.blend"}
+    line = refused(capsys, ["--world", world.format(**fields), "--scene", SCENE, "--out", str(tmp_path / "out")])
+    assert line.replace("'Ramp', 'Grey'", "'Grey', 'Ramp'") == message.format(**fields)
+
+
+def test_a_world_given_twice_and_a_rotation_with_worlds_are_refused(worlds_blend, tmp_path, capsys):
+    twice = refused(capsys, ["--world", f"{worlds_blend}:Ramp", f"{worlds_blend}:Ramp", "--scene", SCENE,
+                             "--out", str(tmp_path / "out")])
+    assert twice == f"--world: {worlds_blend}:Ramp is given twice"
+    rotated = refused(capsys, ["--world", f"{worlds_blend}:Ramp", "--rotation", "0", "0", "30", "--scene", SCENE,
+                               "--out", str(tmp_path / "out")])
+    assert rotated.startswith("--rotation turns the --hdri probes")
+    below = refused(capsys, ["--sky", "-91", "0", "--scene", SCENE, "--out", str(tmp_path / "out")])
+    assert below.startswith("--sky -91 0: the elevation must be between -90 and 90 degrees")
+
+
+def sky_node(world):
+    return next(node for node in world.node_tree.nodes if node.bl_idname == "ShaderNodeTexSky")
+
+
+def test_sky_worlds_hold_the_physical_sky_with_its_sun_where_asked(tmp_path):
+    options = parse_options(["--sky", "20", "45", "--sky", "60", "-10", "--scene", SCENE,
+                             "--out", str(tmp_path / "out")])
+    blend = str(tmp_path / "out" / "worlds" / "sky.blend")
+    assert options.probes == [f"{blend}:Sky e20 r45", f"{blend}:Sky e60 r-10"]
+    scene = scene_render.open_scene(SCENE)
+    for probe, (elevation, rotation) in zip(options.probes, [(20, 45), (60, -10)]):
+        scene_render.set_world(scene, *world_in_blend(probe))
+        sky = sky_node(scene.world)
+        assert sky.sky_type in ("MULTIPLE_SCATTERING", "NISHITA") and sky.sun_disc
+        assert math.degrees(sky.sun_elevation) == pytest.approx(elevation, abs=1e-5)
+        assert math.degrees(sky.sun_rotation) == pytest.approx(rotation, abs=1e-5)
+        links = scene.world.node_tree.links
+        assert any(link.from_node == sky and link.to_node.bl_idname == "ShaderNodeBackground" for link in links)
+    assert not [name for name in (tmp_path / "out" / "worlds").iterdir() if name.name != "sky.blend"]
+
+
+def test_one_render_takes_a_world_probe(worlds_blend, tmp_path):
+    """``compare.py render --hdri FILE.blend:WORLD``: the world is what lights the render. Under a uniform grey
+    world of radiance 0.5, a grey Lambertian of albedo 0.7 that sees the whole sky has radiance 0.35, and
+    nothing is brighter or coloured."""
+    from .conftest import COMPARE, REPO
+    result = subprocess.run([sys.executable, COMPARE, "render", "--scene", SCENE, "--hdri", f"{worlds_blend}:Grey",
+                             "--method", "world", "--samples", "4", "--resolution-percent", "5", "--materials", "diffuse",
+                             "--out", str(tmp_path / "one")], capture_output=True, text=True, timeout=240, cwd=REPO)
+    assert result.returncode == 0, result.stderr
+    exrs = list((tmp_path / "one" / "renders" / "worlds-Grey").glob("cycles-world-s0004.exr"))
+    assert len(exrs) == 1
+    pixels = scene_render.read_image_file(str(exrs[0]))[:, :, :3]
+    assert np.allclose(pixels[:, :, 0], pixels[:, :, 1], atol=1e-6) and np.allclose(pixels[:, :, 0], pixels[:, :, 2],
+                                                                                       atol=1e-6)
+    assert np.max(pixels) == pytest.approx(0.35, rel=0.02)
