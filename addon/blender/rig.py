@@ -32,6 +32,7 @@ import numpy as np
 from mathutils import Matrix
 
 from ..core.color import luminance
+from ..core.color_nodes import grading_key
 from ..core.mapping import (following_turn, rig_local_direction, rig_lookup_matrix, rotation_euler_degrees,
                             same_direction_map)
 from ..core.probe import ProbeError
@@ -128,7 +129,8 @@ def build_rig(scene, collection, world, hdri, light_set):
         else:
             _drive(lamp.data, "energy", None, energy, {"strength": strength, "intensity": _own(rig, INTENSITY)})
     rig[IMAGE_KEY] = hdri.image
-    rig[RIG_KEY] = json.dumps({"image": _image_signature(hdri.image), "weight": hdri.strength / bg_strength,
+    rig[RIG_KEY] = json.dumps({"image": _image_signature(hdri.image), "grading": grading_key(hdri.grading),
+                               "weight": hdri.strength / bg_strength,
                                "turns": [_turn_record(turn) for _, turn in plan.followed],
                                "fixed_matrix": plan.fixed_matrix.tolist(),
                                "fixed_stages": [stage.node.name for stage in plan.fixed],
@@ -326,6 +328,9 @@ def _stage_problem(rig, record, world, hdri, plan, lamps):
     """Why the rig no longer follows ``hdri`` of ``world`` as they are now ("" when it does)."""
     if hdri.image != rig.get(IMAGE_KEY) or _image_signature(hdri.image) != record["image"]:
         return f"Image '{hdri.image.name}' has changed since these lights were made"
+    if grading_key(hdri.grading) != record.get("grading", grading_key(())):
+        return (f"The colour nodes between Image '{hdri.image.name}' and its Background have changed since these "
+                "lights were made")
     if plan.offset_node is None:
         return f"The Mapping node '{OFFSET_NODE}' (the Rotation Offset) is no longer at the world side of the HDRI"
     stage_empties = _stage_empties(rig)

@@ -16,13 +16,14 @@ node to change.
 import functools
 import hashlib
 import math
-import operator
 import os
 from dataclasses import dataclass, field
 
 import bpy
 import numpy as np
 
+from ..core.color_nodes import (MATH_OPERATIONS, VECTOR_MATH_OPERATIONS, BrightContrast, Gamma,
+                               HueSaturationValue, Invert, Math, MixColor, RGBCurves, VectorMath, apply_grading)
 from ..core.mapping import axis_mapping_matrix, vector_transform_matrix
 from ..core.probe import ProbeError, prepare_radiance
 from ..core.probe_file import EXR_MAGIC, file_sha256, read_exr
@@ -39,25 +40,6 @@ DIRECTION_COORDINATES = frozenset({"Generated", "Object"})
 DIFFUSE_RAY = {"Is Camera Ray": 0.0, "Is Shadow Ray": 0.0, "Is Diffuse Ray": 1.0, "Is Glossy Ray": 0.0,
                "Is Singular Ray": 0.0, "Is Reflection Ray": 1.0, "Is Transmission Ray": 0.0,
                "Is Volume Scatter Ray": 0.0}
-
-
-def _power(base, exponent):
-    """Cycles' safe_powf: 0 for a negative base with a fractional exponent (infinity where it overflows)."""
-    if base < 0.0 and exponent != math.floor(exponent):
-        return 0.0
-    try:
-        return math.pow(base, exponent)
-    except (ValueError, OverflowError):
-        return math.inf
-
-
-# Math node operations with fixed inputs, as Cycles computes them (svm_math_util.h): their arity and value.
-MATH = {"ADD": (2, operator.add), "SUBTRACT": (2, operator.sub), "MULTIPLY": (2, operator.mul),
-        "DIVIDE": (2, lambda a, b: a / b if b != 0.0 else 0.0),
-        "MULTIPLY_ADD": (3, lambda a, b, c: a * b + c),
-        "POWER": (2, _power),
-        "MINIMUM": (2, min), "MAXIMUM": (2, max), "LESS_THAN": (2, lambda a, b: float(a < b)),
-        "GREATER_THAN": (2, lambda a, b: float(a > b)), "ABSOLUTE": (1, abs)}
 
 
 class NotAnHdriChain(ProbeError):
@@ -105,6 +87,7 @@ class WorldHdri:
     strength_holder: ValueHolder  # where the Background strength is stored
     stages: tuple  # the LookupStages of lookup_matrix, the texture mapping first (innermost)
     direction_input: object  # the input socket the world direction enters the stages through
+    grading: tuple = ()  # core.color_nodes operations between texture and Background, the texture's first
 
 
 @dataclass(frozen=True)
@@ -152,15 +135,16 @@ def find_world_probe(world):
         strength = _constant(background.inputs["Strength"], groups, f"{label} Strength")
         if strength < 0.0:
             raise ProbeError(f"{label} has Strength {strength:g}: negative light cannot be turned into lamps")
-        color = _source(background.inputs["Color"], groups)
+        color, grading = _grading_chain(background.inputs["Color"], groups)
         if color.node is not None and color.node.type == "TEX_ENVIRONMENT":
-            hdri = _hdri(background, groups, color, strength * weight)
+            hdri = _hdri(background, groups, color, strength * weight, grading)
             (hdris if strength > 0.0 else unlit).append(hdri)
             continue
-        if color.node is not None and color.node.type != "RGB":
+        if color.node is not None and color.node.type not in ("RGB", "VALUE"):
             raise NotAnHdriChain(f"{label} gets its color from '{color.node.name}' ({color.node.bl_label}); only an "
-                                 "Environment Texture or a fixed colour can be turned into lights", color.node)
-        rgb = np.asarray(_constant(background.inputs["Color"], groups, f"{label} Color")[:3])
+                                 "Environment Texture (through colour nodes with fixed settings) or a fixed colour "
+                                 "can be turned into lights", color.node)
+        rgb = apply_grading(_fixed_color(color, f"{label} Color"), grading).astype(float)
         if np.any(rgb < 0.0):
             raise ProbeError(f"{label} has a negative Color {tuple(rgb.tolist())}: negative light cannot be "
                              "turned into lamps")
@@ -271,7 +255,7 @@ def _sha256(data):
     return hashlib.sha256(data).hexdigest()
 
 
-def _hdri(background, background_groups, color, strength):
+def _hdri(background, background_groups, color, strength, grading=()):
     texture, groups = color.node, color.groups
     label = f"Environment Texture '{texture.name}'"
     if color.socket.identifier != "Color":
@@ -287,7 +271,7 @@ def _hdri(background, background_groups, color, strength):
     return WorldHdri(background=background, texture=texture, image=texture.image,
                      lookup_matrix=functools.reduce(np.matmul, [stage.matrix for stage in stages]),
                      strength=float(strength), strength_holder=strength_holder, stages=tuple(stages),
-                     direction_input=direction_input)
+                     direction_input=direction_input, grading=grading)
 
 
 def _lookup_stages(texture, groups):
@@ -391,10 +375,10 @@ def _diffuse_ray_value(socket, groups, label):
             raise ProbeError(f"{label} comes from Light Path '{node.name}' {source.socket.name}, which changes from "
                              "ray to ray; only its Is ... Ray outputs can be followed")
         return DIFFUSE_RAY[source.socket.identifier], True
-    if node.type == "MATH" and node.operation in MATH:
-        arity, function = MATH[node.operation]
+    if node.type == "MATH" and node.operation in MATH_OPERATIONS:
+        arity, function = MATH_OPERATIONS[node.operation]
         values = [_diffuse_ray_value(node.inputs[k], source.groups, label) for k in range(arity)]
-        value = function(*(v for v, _ in values))
+        value = float(function(*(v for v, _ in values)))
         if node.use_clamp:
             value = min(max(value, 0.0), 1.0)
         if not math.isfinite(value):
@@ -402,6 +386,147 @@ def _diffuse_ray_value(socket, groups, label):
         return float(value), any(by_ray for _, by_ray in values)
     raise ProbeError(f"{label} is driven by '{node.name}' ({node.bl_label}); only fixed values, Value nodes, "
                      "Light Path ray types and Math nodes of them can be followed")
+
+
+def _grading_chain(socket, groups):
+    """(the _Source the colour nodes feeding ``socket`` start from, their core.color_nodes operations,
+    the one nearest that source first): followed through every node of GRADING_NODES by the one
+    input its colour comes in through."""
+    operations = []
+    source = _source(socket, groups)
+    while source.node is not None and source.node.type in GRADING_NODES:
+        operation, colour_input = GRADING_NODES[source.node.type](source.node, source.socket, source.groups)
+        operations.append(operation)
+        source = _source(colour_input, source.groups)
+    return source, tuple(reversed(operations))
+
+
+def _fixed_color(source, label):
+    """The RGB of a chain that starts from a fixed value (an unlinked input, an RGB or Value node)."""
+    value = source.socket.default_value
+    rgb = (float(value),) * 3 if isinstance(value, float) else tuple(float(c) for c in value)[:3]
+    if not all(math.isfinite(c) for c in rgb):
+        raise ProbeError(f"{label} is {rgb}: only finite numbers can be turned into lights")
+    return np.asarray(rgb, np.float32)
+
+
+def _parameter(node, identifier, groups):
+    """The fixed value of a colour node's setting; NotAnHdriChain where something else drives it (the
+    world then has to be baked)."""
+    socket = _by_identifier(node.inputs, identifier)
+    label = f"{node.bl_label} '{node.name}' {socket.name}"
+    source = _source(socket, groups)
+    if source.node is not None and source.node.type not in ("VALUE", "RGB"):
+        raise NotAnHdriChain(f"{label} is driven by '{source.node.name}' ({source.node.bl_label}); only colour "
+                             "nodes with fixed settings can be evaluated on the HDRI's pixels", source.node)
+    return _constant(socket, groups, label)
+
+
+def _colour_input(node, identifiers, groups):
+    """The one of the inputs ``identifiers`` that the image comes in through: the one not fixed (the
+    first where all are). NotAnHdriChain where more than one is driven."""
+    driven = [identifier for identifier in identifiers
+              if (source := _source(_by_identifier(node.inputs, identifier), groups)).node is not None
+              and source.node.type not in ("VALUE", "RGB")]
+    if len(driven) > 1:
+        raise NotAnHdriChain(f"{node.bl_label} '{node.name}' combines two driven inputs; only colour nodes of "
+                             "one image and fixed settings can be evaluated on the HDRI's pixels", node)
+    return driven[0] if driven else identifiers[0]
+
+
+def _fixed_inputs(node, identifiers, colour, groups):
+    """Each input's fixed value, None for the ``colour`` input."""
+    return tuple(None if identifier == colour else _parameter(node, identifier, groups) for identifier in identifiers)
+
+
+def _hue_saturation(node, output, groups):
+    values = [_parameter(node, name, groups) for name in ("Hue", "Saturation", "Value", "Fac")]
+    return HueSaturationValue(*values, node=node.name), node.inputs["Color"]
+
+
+def _bright_contrast(node, output, groups):
+    return (BrightContrast(_parameter(node, "Bright", groups), _parameter(node, "Contrast", groups), node=node.name),
+            node.inputs["Color"])
+
+
+def _gamma(node, output, groups):
+    return Gamma(_parameter(node, "Gamma", groups), node=node.name), node.inputs["Color"]
+
+
+def _invert(node, output, groups):
+    return Invert(_parameter(node, "Fac", groups), node=node.name), node.inputs["Color"]
+
+
+def _rgb_curves(node, output, groups):
+    """The table Cycles bakes from the curves (intern/cycles/blender/util.h, curvemapping_color_to_array):
+    RAMP_TABLE_SIZE + 1 samples over the curves' x range of each channel's curve after the combined one."""
+    mapping = node.mapping
+    mapping.initialize()
+    curves = mapping.curves
+    min_x = min(float(curve.points[0].location[0]) for curve in curves)
+    max_x = max(float(curve.points[-1].location[0]) for curve in curves)
+    positions = np.float32(min_x) + np.arange(CURVE_TABLE_SIZE, dtype=np.float32) / np.float32(
+        CURVE_TABLE_SIZE - 1) * (np.float32(max_x) - np.float32(min_x))
+    table = []
+    for position in positions.tolist():
+        combined = mapping.evaluate(curves[3], position)
+        table.append(tuple(float(mapping.evaluate(curves[k], combined)) for k in range(3)))
+    return (RGBCurves(tuple(table), min_x, max_x, mapping.extend == "EXTRAPOLATED", _parameter(node, "Fac", groups),
+                      node=node.name), node.inputs["Color"])
+
+
+def _mix(node, output, groups):
+    if node.data_type != "RGBA":
+        raise NotAnHdriChain(f"Mix '{node.name}' mixes {node.data_type.lower()} values; only a Mix of colours can "
+                             "be evaluated on the HDRI's pixels", node)
+    colour = _colour_input(node, ("A_Color", "B_Color"), groups)
+    other = "B_Color" if colour == "A_Color" else "A_Color"
+    return (MixColor(node.blend_type, _parameter(node, "Factor_Float", groups), _parameter(node, other, groups)[:3],
+                     colour[0], node.clamp_factor, node.clamp_result, node=node.name),
+            _by_identifier(node.inputs, colour))
+
+
+def _mix_rgb(node, output, groups):
+    """The legacy MixRGB: Cycles clamps its factor always (svm_node_mix)."""
+    colour = _colour_input(node, ("Color1", "Color2"), groups)
+    other = "Color2" if colour == "Color1" else "Color1"
+    return (MixColor(node.blend_type, _parameter(node, "Fac", groups), _parameter(node, other, groups)[:3],
+                     "A" if colour == "Color1" else "B", True, node.use_clamp, node=node.name),
+            node.inputs[colour])
+
+
+def _vector_math(node, output, groups):
+    if node.operation not in VECTOR_MATH_OPERATIONS or output.identifier != "Vector":
+        raise NotAnHdriChain(f"Vector Math '{node.name}' ({node.operation.replace('_', ' ').title()}, its "
+                             f"{output.name} output) cannot be evaluated on the HDRI's pixels; only "
+                             f"{', '.join(VECTOR_MATH_OPERATIONS)} can", node)
+    count = VECTOR_MATH_OPERATIONS[node.operation][0]
+    identifiers = [socket.identifier for socket in node.inputs if socket.type == "VECTOR"][:count]
+    colour = _colour_input(node, identifiers, groups)
+    scale = _parameter(node, "Scale", groups) if node.operation == "SCALE" else 1.0
+    return (VectorMath(node.operation, _fixed_inputs(node, identifiers, colour, groups), scale, node=node.name),
+            _by_identifier(node.inputs, colour))
+
+
+def _math(node, output, groups):
+    if node.operation not in MATH_OPERATIONS:
+        raise NotAnHdriChain(f"Math '{node.name}' ({node.operation.replace('_', ' ').title()}) cannot be evaluated "
+                             f"on the HDRI's pixels; only {', '.join(MATH_OPERATIONS)} can", node)
+    identifiers = [socket.identifier for socket in node.inputs][:MATH_OPERATIONS[node.operation][0]]
+    colour = _colour_input(node, identifiers, groups)
+    feeding = _source(_by_identifier(node.inputs, colour), groups).socket
+    return (Math(node.operation, _fixed_inputs(node, identifiers, colour, groups), node.use_clamp,
+                 feeding.type if feeding.type in ("RGBA", "VECTOR") else "VALUE", node=node.name),
+            _by_identifier(node.inputs, colour))
+
+
+# Cycles' RAMP_TABLE_SIZE + 1: the entries of the table an RGB Curves node is baked into.
+CURVE_TABLE_SIZE = 257
+# The colour nodes followed between an Environment Texture and its Background: node type -> the function
+# (node, its output used, groups) -> (core.color_nodes operation, the input the colour comes in through).
+GRADING_NODES = {"HUE_SAT": _hue_saturation, "BRIGHTCONTRAST": _bright_contrast, "GAMMA": _gamma,
+                 "INVERT": _invert, "CURVE_RGB": _rgb_curves, "MIX": _mix, "MIX_RGB": _mix_rgb,
+                 "VECT_MATH": _vector_math, "MATH": _math}
 
 
 def _constant(socket, groups, label):

@@ -5,6 +5,7 @@ import time
 import bpy
 
 from ...core.color import luminance
+from ...core.color_nodes import graded_radiance, grading_key
 from ...core.light_formats import require_blender_suns_hold
 from ...core.light_list import light_list_document
 from ...core.pipeline import world_lights
@@ -77,7 +78,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             for image in pixels:
                 pixels[image] = read_world_image(image)
             progress.update(0.5)
-            sources = [MapSource(pixels[hdri.image].radiance, hdri.strength, hdri.lookup_matrix,
+            sources = [MapSource(_graded(hdri, pixels[hdri.image]), hdri.strength, hdri.lookup_matrix,
                                  hdri.texture.interpolation) for hdri in probe.hdris]
             made = world_lights(sources, self.count, self.method, self.horizon_split, probe.constant_rgb,
                                 irradiance_key=_irradiance_key(probe, pixels))
@@ -132,6 +133,19 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
                               f"irradiance error rms {quality['rms']:.2%}, max {quality['max']:.2%}")
 
 
+def _graded(hdri, pixels):
+    """The radiance ``hdri`` lights with: its image's, through the colour nodes on the way to its Background."""
+    if not hdri.grading:
+        return pixels.radiance
+    nodes = ", ".join(f"'{operation.node}'" for operation in hdri.grading)
+    return graded_radiance(pixels.radiance, hdri.grading, f"Image '{hdri.image.name}' through {nodes}")
+
+
+def _grading_record(hdri):
+    """The light list's account of the colour nodes applied to ``hdri``'s pixels, the texture's first."""
+    return [{"node": operation.node, **operation.parameters()} for operation in hdri.grading]
+
+
 def _light_list(probe, pixels, made, options):
     """The light-list document of a run: its source is the image whose grid the map has; a mix
     lists every image under blender.sources, a Light Path split under blender.light_path. The
@@ -142,11 +156,14 @@ def _light_list(probe, pixels, made, options):
                "lookup_matrix": world_map.lookup_matrix.tolist(), "shadow_softness": options.shadow_softness,
                "angle_scale": options.angle_scale,
                "options": {name: getattr(options, name) for name in LIGHT_OPTION_NAMES}}
+    if main.grading:
+        blender["grading"] = _grading_record(main)
     if len(probe.hdris) > 1 or any(probe.constant_rgb):
         blender["sources"] = [{"image": hdri.image.name, "path": pixels[hdri.image].source_path,
                                "sha256": pixels[hdri.image].sha256, "weight": hdri.strength,
                                "lookup_matrix": hdri.lookup_matrix.tolist(),
-                               "interpolation": hdri.texture.interpolation} for hdri in probe.hdris]
+                               "interpolation": hdri.texture.interpolation, "grading": _grading_record(hdri)}
+                              for hdri in probe.hdris]
         blender["uniform_rgb"] = list(probe.constant_rgb)
     if probe.branches:
         blender["light_path"] = list(probe.branches)
@@ -156,9 +173,11 @@ def _light_list(probe, pixels, made, options):
 
 
 def _irradiance_key(probe, pixels):
-    """Names the world map's pixels for the irradiance cache: every image, weight, lookup and interpolation."""
-    parts = [f"{pixels[hdri.image].sha256}:{pixels[hdri.image].radiance.shape}:{hdri.strength!r}:"
-             f"{hdri.lookup_matrix.tobytes().hex()}:{hdri.texture.interpolation}" for hdri in probe.hdris]
+    """Names the world map's pixels for the irradiance cache: every image, grading, weight, lookup and
+    interpolation."""
+    parts = [f"{pixels[hdri.image].sha256}:{pixels[hdri.image].radiance.shape}:{grading_key(hdri.grading)}:"
+             f"{hdri.strength!r}:{hdri.lookup_matrix.tobytes().hex()}:{hdri.texture.interpolation}"
+             for hdri in probe.hdris]
     return "|".join(parts + [repr(probe.constant_rgb)])
 
 
