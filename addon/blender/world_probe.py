@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import bpy
 import numpy as np
+from mathutils import Color
 
 from ..core.color_nodes import (MATH_OPERATIONS, VECTOR_MATH_OPERATIONS, BrightContrast, Gamma,
                                HueSaturationValue, Invert, Math, MixColor, RGBCurves, VectorMath, apply_grading)
@@ -516,8 +517,15 @@ def _math(node, output, groups):
     colour = _colour_input(node, identifiers, groups)
     feeding = _source(_by_identifier(node.inputs, colour), groups).socket
     return (Math(node.operation, _fixed_inputs(node, identifiers, colour, groups), node.use_clamp,
-                 feeding.type if feeding.type in ("RGBA", "VECTOR") else "VALUE", node=node.name),
+                 feeding.type if feeding.type in ("RGBA", "VECTOR") else "VALUE", _scene_linear_luminance(),
+                 node=node.name),
             _by_identifier(node.inputs, colour))
+
+
+def _scene_linear_luminance():
+    """Cycles' rgb_to_y: the Y of each scene-linear primary in the colour management's XYZ, which
+    depends on Blender's OCIO configuration."""
+    return tuple(Color(primary).from_scene_linear_to_xyz_d65()[1] for primary in ((1, 0, 0), (0, 1, 0), (0, 0, 1)))
 
 
 # Cycles' RAMP_TABLE_SIZE + 1: the entries of the table an RGB Curves node is baked into.

@@ -188,12 +188,12 @@ VECTOR_MATH_OPERATIONS = {
     "ABSOLUTE": (1, lambda a, scale: np.abs(a)),
 }
 
-# How a socket's value becomes the float a Math node takes (convert.h): a colour by its luminance
-# (Cycles' rgb_to_y, Rec. 709 in Blender's colour management), a vector by its average.
+# How a socket's value becomes the float a Math node takes (convert.h), given Cycles' rgb_to_y: a
+# colour by its luminance, a vector by its average.
 TO_FLOAT = {
-    "RGBA": lambda rgb: rgb @ np.asarray(REC709_LUMA, F32),
-    "VECTOR": lambda rgb: (rgb[..., 0] + rgb[..., 1] + rgb[..., 2]) / F32(3.0),
-    "VALUE": lambda rgb: rgb[..., 0],
+    "RGBA": lambda rgb, rgb_to_y: rgb @ np.asarray(rgb_to_y, F32),
+    "VECTOR": lambda rgb, rgb_to_y: (rgb[..., 0] + rgb[..., 1] + rgb[..., 2]) / F32(3.0),
+    "VALUE": lambda rgb, rgb_to_y: rgb[..., 0],
 }
 
 
@@ -342,16 +342,20 @@ class VectorMath(_Operation):
 @dataclass(frozen=True)
 class Math(_Operation):
     """math_util.h svm_math on the float the HDRI's colour converts to (``input_type``, the type of the
-    socket it comes from: TO_FLOAT); the result is grey. ``inputs`` as for VectorMath."""
+    socket it comes from: TO_FLOAT); the result is grey. ``inputs`` as for VectorMath. ``rgb_to_y``: the
+    luminance weights of the colour management's scene-linear space, which Cycles converts a colour
+    with (the Y row of its XYZ matrix: Rec. 709 as Blender 5's configuration computes it is
+    (0.212639, 0.715169, 0.072192), Blender 4.2's (0.212674, 0.715152, 0.072175))."""
 
     operation: str
     inputs: tuple
     use_clamp: bool
     input_type: str  # "RGBA", "VECTOR" or "VALUE"
+    rgb_to_y: tuple = REC709_LUMA
 
     def apply(self, rgb):
         count, function = MATH_OPERATIONS[self.operation]
-        value = TO_FLOAT[self.input_type](rgb)
+        value = TO_FLOAT[self.input_type](rgb, self.rgb_to_y)
         arguments = [value if fixed is None else F32(fixed) for fixed in self.inputs[:count]]
         result = np.asarray(function(*arguments), F32)
         if self.use_clamp:
