@@ -1,8 +1,9 @@
 """Finding the HDRIs that light a world the way Cycles sees it.
 
 From the active World Output the shader is followed through reroutes, muted nodes, node
-groups and Mix/Add Shaders to every Background node, and from each one's Color to an
-Environment Texture with an image or to a fixed colour. What lights the scene is what
+groups and Mix/Add Shaders to every Background node, and from each one's Color, through colour
+nodes with fixed settings (kept as core.color_nodes operations, evaluated on the image's pixels),
+to an Environment Texture with an image or to a fixed colour. What lights the scene is what
 non-camera rays see, so a Mix factor is evaluated for a diffuse ray: fixed values, Value
 nodes, Light Path ray types (Is Diffuse Ray 1, Is Camera Ray 0, ...) and Math nodes of them
 (a Light Path split then picks the branch lighting takes, and that choice is reported).

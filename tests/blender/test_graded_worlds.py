@@ -225,3 +225,38 @@ def test_the_rig_follows_a_graded_hdri_until_its_grading_changes(empty_file):
     world.node_tree.nodes.remove(curve)
     world.node_tree.links.new(hsv.outputs[0], world.node_tree.nodes["Background"].inputs["Color"])
     assert rig_status(empty_file).problem == ""
+
+
+def test_the_irradiance_error_is_measured_on_the_graded_pixels(empty_file):
+    """The irradiance cache tells gradings apart: a run on Gamma 1 after one on Gamma 2.2 of the same
+    image gives the error of the plain image, not the cached one of the other grading."""
+    world, rgb = graded_world(empty_file, GRADINGS["gamma"])
+    gamma = world.node_tree.nodes["Gamma"].inputs["Gamma"]
+    bpy.ops.world.median_cut_lights(count=COUNT)
+    squared = constellation_document(empty_file)["irradiance_error"]
+    gamma.default_value = 1.0
+    bpy.ops.world.median_cut_lights(count=COUNT)
+    unit = constellation_document(empty_file)["irradiance_error"]
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    environment_world(bpy.context.scene, generated_image("plain", rgb))
+    bpy.ops.world.median_cut_lights(count=COUNT)
+    plain = constellation_document(bpy.context.scene)["irradiance_error"]
+    assert unit == pytest.approx(plain, rel=1e-9) and squared["rms"] != pytest.approx(plain["rms"], rel=1e-3)
+
+
+def test_the_rig_follows_a_graded_hdris_strength_and_rotation(empty_file):
+    world, _ = graded_world(empty_file, GRADINGS["a grading chain"])
+    bpy.ops.world.median_cut_lights(count=COUNT)
+    lamps = [obj for obj in bpy.data.collections["Median Cut Lights"].objects if obj.type == "LIGHT"]
+    energies = [lamp.data.energy for lamp in lamps]
+    directions = [tuple(lamp.matrix_world.to_3x3().col[2]) for lamp in lamps]
+    world.node_tree.nodes["Background"].inputs["Strength"].default_value = 2.5
+    rig = bpy.data.objects["Median Cut Lights Rig"]
+    rig["Rotation Offset"] = 0.5
+    rig.update_tag()
+    bpy.context.view_layer.update()
+    np.testing.assert_allclose([lamp.data.energy for lamp in lamps], [2.5 * e for e in energies], rtol=1e-6)
+    turned = [tuple(lamp.matrix_world.to_3x3().col[2]) for lamp in lamps]
+    turn = np.array([[np.cos(0.5), -np.sin(0.5), 0.0], [np.sin(0.5), np.cos(0.5), 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(turned, np.asarray(directions) @ turn.T, atol=1e-6)
+    assert rig_status(empty_file).problem == ""

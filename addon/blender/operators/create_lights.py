@@ -137,8 +137,7 @@ def _graded(hdri, pixels):
     """The radiance ``hdri`` lights with: its image's, through the colour nodes on the way to its Background."""
     if not hdri.grading:
         return pixels.radiance
-    nodes = ", ".join(f"'{operation.node}'" for operation in hdri.grading)
-    return graded_radiance(pixels.radiance, hdri.grading, f"Image '{hdri.image.name}' through {nodes}")
+    return graded_radiance(pixels.radiance, hdri.grading, f"Image {_named(hdri)}")
 
 
 def _grading_record(hdri):
@@ -182,14 +181,20 @@ def _irradiance_key(probe, pixels):
 
 
 def _describe(probe):
-    """'sky.exr', or 'sky.exr' x 0.5 + 'sun.hdr' x 0.5 + a uniform colour; and the Light Path branches taken."""
+    """'sky.exr', or 'sky.exr' x 0.5 + 'sun.hdr' x 0.5 + a uniform colour, each image with the colour nodes it
+    goes through ('sky.exr' through 'Gamma'); and the Light Path branches taken."""
     if len(probe.hdris) == 1 and not any(probe.constant_rgb):
-        what = f"'{probe.hdris[0].image.name}'"
+        what = _named(probe.hdris[0])
     else:
-        what = " + ".join([f"'{hdri.image.name}' x {hdri.strength:.3g}" for hdri in probe.hdris]
+        what = " + ".join([f"{_named(hdri)} x {hdri.strength:.3g}" for hdri in probe.hdris]
                           + ([f"a uniform colour ({', '.join(f'{c:.3g}' for c in probe.constant_rgb)})"]
                              if any(probe.constant_rgb) else []))
     return what + branches_note(probe.branches)
+
+
+def _named(hdri):
+    nodes = ", ".join(f"'{operation.node}'" for operation in hdri.grading)
+    return f"'{hdri.image.name}'" + (f" through {nodes}" if nodes else "")
 
 
 class _Progress:
