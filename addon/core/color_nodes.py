@@ -250,7 +250,7 @@ class Gamma(_Operation):
     def apply(self, rgb):
         if self.gamma == 0.0:
             return np.ones_like(rgb)
-        with np.errstate(over="ignore"):
+        with np.errstate(over="ignore", divide="ignore"):
             return np.where(rgb > 0.0, np.power(np.maximum(rgb, F32(0.0)), F32(self.gamma)), rgb).astype(F32)
 
 

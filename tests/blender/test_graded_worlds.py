@@ -12,10 +12,9 @@ from addon.blender.lamps import constellation_document
 from addon.blender.rig import rig_status
 from addon.blender.world_probe import NotAnHdriChain, find_world_probe
 from addon.core.color_nodes import BLENDS, apply_grading
-from addon.core.probe import ProbeError
 
 from .world_bake import bake_world
-from .worlds import environment_world, generated_image
+from .worlds import environment_world, generated_image, join_shaders
 
 WIDTH, HEIGHT = 64, 32
 COUNT = 8
@@ -196,15 +195,18 @@ def test_two_textures_mixed_need_a_bake(empty_file):
 
 
 def test_a_graded_fixed_colour_is_a_uniform_colour(empty_file):
-    world, _ = graded_world(empty_file, GRADINGS["gamma"])
+    world, _ = graded_world(empty_file, GRADINGS["brightness/contrast"])
     tree = world.node_tree
-    gamma = tree.nodes["Gamma"]
-    tree.links.remove(gamma.inputs["Color"].links[0])
+    second = tree.nodes.new("ShaderNodeBackground")
+    second.inputs["Strength"].default_value = 0.5
+    gamma = tree.nodes.new("ShaderNodeGamma")
+    gamma.inputs["Gamma"].default_value = 2.0
     gamma.inputs["Color"].default_value = (2.0, 0.5, 1.0, 1.0)
-    colour = tree.nodes.new("ShaderNodeRGB")
-    colour.outputs[0].default_value = (0.5, 0.5, 0.5, 1.0)
-    with pytest.raises(ProbeError, match="has no Environment Texture"):
-        find_world_probe(world)
+    tree.links.new(gamma.outputs[0], second.inputs["Color"])
+    join_shaders(world, tree.nodes["Background"], second, "ShaderNodeAddShader")
+    probe = find_world_probe(world)
+    assert probe.constant_rgb == pytest.approx((0.5 * 4.0, 0.5 * 0.25, 0.5 * 1.0))
+    assert len(probe.hdris) == 1 and len(probe.hdris[0].grading) == 1
 
 
 def test_the_rig_follows_a_graded_hdri_until_its_grading_changes(empty_file):
