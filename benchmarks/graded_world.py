@@ -123,6 +123,8 @@ def choose(probe, folder):
         graded = graded_radiance(pixels.radiance, hdri.grading, "probe")
         times.append(time.perf_counter() - started)
     grading_only = min(_timed(lambda: graded_radiance(pixels.radiance, hdri.grading, "probe")) for _ in range(3))
+    large = np.repeat(np.repeat(pixels.radiance, 4, axis=0), 4, axis=1)  # the same light on a 4096 x 2048 grid
+    grading_large = min(_timed(lambda: graded_radiance(large, hdri.grading, "probe")) for _ in range(2))
     baked, bake_seconds = bake(scene, os.path.join(folder, "bake.exr"))
     if baked.shape != graded.shape:
         raise SystemExit(f"the bake is {baked.shape}, the image {graded.shape}: use a {BAKE_SIZE[0]}x{BAKE_SIZE[1]} probe")
@@ -131,7 +133,8 @@ def choose(probe, folder):
     return ("## 1. Nodes on the pixels or a world bake\n\n"
             "| | time | against the other |\n|---|---|---|\n"
             f"| nodes on the pixels (find the world, read the image, grade) | {min(times) * 1e3:.0f} ms "
-            f"(the grading alone {grading_only * 1e3:.0f} ms) | |\n"
+            f"(the grading alone {grading_only * 1e3:.0f} ms; on the image repeated to 4096x2048 "
+            f"{grading_large:.2f} s) | |\n"
             f"| Cycles bake {BAKE_SIZE[0]}x{BAKE_SIZE[1]}, {BAKE_SAMPLES} samples | {bake_seconds:.2f} s | "
             f"per pixel: median {np.median(relative):.2e}, 99th percentile {np.percentile(relative, 99):.2e}, "
             f"max {relative.max():.2e} of its brightest channel; "

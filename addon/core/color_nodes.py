@@ -40,7 +40,7 @@ def _interp(a, b, t):
 
 def rgb_to_hsv(rgb):
     """util/color.h rgb_to_hsv on the last axis (float32)."""
-    r, g, b = (rgb[..., k] for k in range(3))
+    r, g, b = np.ascontiguousarray(np.moveaxis(rgb, -1, 0))  # one plane per channel: faster arithmetic
     cmax = np.maximum(r, np.maximum(g, b))
     cmin = np.minimum(r, np.minimum(g, b))
     cdelta = cmax - cmin
@@ -53,21 +53,20 @@ def rgb_to_hsv(rgb):
     return np.stack([h, s, cmax], axis=-1)
 
 
+# hsv_to_rgb's (r, g, b) in each sextant of the hue, as indices into (v, t, p, q); the last for any other.
+SEXTANTS = np.array([[0, 1, 2], [3, 0, 2], [2, 0, 1], [2, 3, 0], [1, 2, 0], [0, 2, 3]])
+
+
 def hsv_to_rgb(hsv):
     """util/color.h hsv_to_rgb on the last axis (float32)."""
     h, s, v = (hsv[..., k] for k in range(3))
     h = np.where(h == 1.0, F32(0.0), h) * F32(6.0)
     i = np.floor(h)
     f = h - i
-    p = v * (ONE - s)
-    q = v * (ONE - s * f)
-    t = v * (ONE - s * (ONE - f))
-    sextants = [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v)]
-    channels = []
-    for k in range(3):
-        channel = np.select([i == n for n in range(5)], [sextant[k] for sextant in sextants], (v, p, q)[k])
-        channels.append(np.where(s != 0.0, channel, v))
-    return np.stack(channels, axis=-1).astype(F32)
+    candidates = np.stack([v, v * (ONE - s * (ONE - f)), v * (ONE - s), v * (ONE - s * f)], axis=-1)
+    sextant = np.where((i >= 0.0) & (i <= 4.0), i, F32(5.0)).astype(np.intp)
+    rgb = np.take_along_axis(candidates, SEXTANTS[sextant], axis=-1)
+    return np.where((s != 0.0)[..., None], rgb, v[..., None]).astype(F32)
 
 
 def _per_channel(function):
