@@ -193,6 +193,7 @@ def _describe(probe):
 
 
 def _named(hdri):
+    """"'sky.exr'", or "'sky.exr' through 'Gamma', 'Mix'" for an image through colour nodes."""
     nodes = ", ".join(f"'{operation.node}'" for operation in hdri.grading)
     return f"'{hdri.image.name}'" + (f" through {nodes}" if nodes else "")
 
