@@ -54,7 +54,8 @@ def main():
     addon.register()
     loads = [load_average()]
     folder = tempfile.mkdtemp(prefix="graded-world-")
-    print(f"# An HDRI through Hue/Saturation/Value {GRADE}\n\nProbe: {arguments.probe}; Blender {bpy.app.version_string}\n")
+    print(f"# An HDRI through Hue/Saturation/Value {GRADE}\n\n"
+          f"Probe: {arguments.probe}; Blender {bpy.app.version_string}\n")
     print(choose(arguments.probe, folder))
     loads.append(load_average())
     print(measure(arguments, folder))
@@ -127,7 +128,8 @@ def choose(probe, folder):
     grading_large = min(_timed(lambda: graded_radiance(large, hdri.grading, "probe")) for _ in range(2))
     baked, bake_seconds = bake(scene, os.path.join(folder, "bake.exr"))
     if baked.shape != graded.shape:
-        raise SystemExit(f"the bake is {baked.shape}, the image {graded.shape}: use a {BAKE_SIZE[0]}x{BAKE_SIZE[1]} probe")
+        raise SystemExit(f"the bake is {baked.shape}, the image {graded.shape}: "
+                         f"use a {BAKE_SIZE[0]}x{BAKE_SIZE[1]} probe")
     relative = np.abs(baked - graded).max(axis=2) / np.maximum(graded.max(axis=2), 1e-30)  # of the brightest channel
     ratio = energy(baked) / energy(graded)
     return ("## 1. Nodes on the pixels or a world bake\n\n"

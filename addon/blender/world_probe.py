@@ -413,11 +413,17 @@ def _fixed_color(source, label):
 
 
 def _parameter(node, identifier, groups):
-    """The fixed value of a colour node's setting; NotAnHdriChain where something else drives it (the
-    world then has to be baked)."""
+    """The fixed value of a colour node's setting, a number from Light Path ray types (and Math of them)
+    as a diffuse ray sees it; NotAnHdriChain where something else drives it (the world then has to be
+    baked)."""
     socket = _by_identifier(node.inputs, identifier)
     label = f"{node.bl_label} '{node.name}' {socket.name}"
     source = _source(socket, groups)
+    if source.node is not None and source.node.type in ("LIGHT_PATH", "MATH") and socket.type == "VALUE":
+        try:
+            return _diffuse_ray_value(socket, groups, label)[0]
+        except ProbeError:  # not ray types alone: what drives it is named below
+            pass
     if source.node is not None and source.node.type not in ("VALUE", "RGB"):
         raise NotAnHdriChain(f"{label} is driven by '{source.node.name}' ({source.node.bl_label}); only colour "
                              "nodes with fixed settings can be evaluated on the HDRI's pixels", source.node)

@@ -262,3 +262,27 @@ def test_the_rig_follows_a_graded_hdris_strength_and_rotation(empty_file):
     turn = np.array([[np.cos(0.5), -np.sin(0.5), 0.0], [np.sin(0.5), np.cos(0.5), 0.0], [0.0, 0.0, 1.0]])
     np.testing.assert_allclose(turned, np.asarray(directions) @ turn.T, atol=1e-6)
     assert rig_status(empty_file).problem == ""
+
+
+def test_a_grading_factor_from_light_path_is_what_a_diffuse_ray_sees(empty_file):
+    """A grade shown to the camera only (Mix factor Is Camera Ray): the lamps light with the image."""
+    def camera_only(tree, colour):
+        new = node(tree, "ShaderNodeMix", colour, "A_Color", data_type="RGBA", blend_type="MULTIPLY",
+                   B_Color=(0.2, 0.2, 0.2, 1.0))
+        light_path = tree.nodes.new("ShaderNodeLightPath")
+        factor = next(s for s in new.inputs if s.identifier == "Factor_Float")
+        tree.links.new(light_path.outputs["Is Camera Ray"], factor)
+        return output(new, "Result_Color")
+
+    world, rgb = graded_world(empty_file, camera_only)
+    hdri, = find_world_probe(world).hdris
+    assert hdri.grading[0].fac == 0.0
+    np.testing.assert_array_equal(apply_grading(rgb, hdri.grading), rgb)
+    tree = world.node_tree
+    product = tree.nodes.new("ShaderNodeMath")
+    product.operation = "MULTIPLY"
+    tree.links.new(tree.nodes["Light Path"].outputs["Is Camera Ray"], product.inputs[0])
+    tree.links.new(tree.nodes.new("ShaderNodeTexNoise").outputs["Fac"], product.inputs[1])
+    tree.links.new(product.outputs[0], next(s for s in tree.nodes["Mix"].inputs if s.identifier == "Factor_Float"))
+    with pytest.raises(NotAnHdriChain, match=r"^Mix 'Mix' Factor is driven by 'Math' \(Math\)"):
+        find_world_probe(world)

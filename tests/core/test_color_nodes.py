@@ -30,8 +30,9 @@ def identity_curves(extrapolate, size=257):
 @settings(max_examples=200)
 @given(colours)
 def test_rgb_to_hsv_is_colorsys(rgb):
-    assert rgb_to_hsv(np.asarray(rgb, np.float32)).tolist() == pytest.approx(colorsys.rgb_to_hsv(*rgb), abs=2e-6,
-                                                                               rel=2e-6)
+    (h, s, v), (expected_h, expected_s, expected_v) = rgb_to_hsv(np.asarray(rgb, np.float32)), colorsys.rgb_to_hsv(*rgb)
+    assert [s, v] == pytest.approx([expected_s, expected_v], abs=2e-6, rel=2e-6)
+    assert min(abs(h - expected_h), 1.0 - abs(h - expected_h)) <= 2e-6  # hue is an angle: 1 is 0
 
 
 @settings(max_examples=200)
