@@ -15,7 +15,8 @@ PANORAMA_ROTATION = (math.pi / 2, 0.0, -math.pi / 2)  # the camera looks along +
 
 
 def bake_world(scene, folder, width, height, samples=4, name="world_bake"):
-    """H x W x 3 radiance of ``scene``'s world as Cycles renders it for camera rays, top row first."""
+    """H x W x 3 radiance of ``scene``'s world as Cycles renders it for camera rays, top row first (the
+    world's light map, which camera rays never use, is left off)."""
     configure_cycles(scene, samples)
     scene.world.cycles.sampling_method = "NONE"  # camera rays only: no light map of the world to build
     scene.render.resolution_x, scene.render.resolution_y = width, height
@@ -23,10 +24,7 @@ def bake_world(scene, folder, width, height, samples=4, name="world_bake"):
     scene.view_settings.view_transform = "Standard"
     camera_data = bpy.data.cameras.new("World Bake")
     camera_data.type = "PANO"
-    if hasattr(camera_data, "panorama_type"):
-        camera_data.panorama_type = "EQUIRECTANGULAR"
-    else:  # before Blender 4.0 (never here, kept for the attribute's move)
-        camera_data.cycles.panorama_type = "EQUIRECTANGULAR"
+    camera_data.panorama_type = "EQUIRECTANGULAR"
     camera = bpy.data.objects.new("World Bake", camera_data)
     scene.collection.objects.link(camera)
     camera.rotation_euler = PANORAMA_ROTATION
