@@ -610,12 +610,17 @@ def _turn_record(turn):
 
 
 def _image_signature(image):
-    """What tells a changed image apart: its source, file (and the file's size and time) and size."""
-    signature = [image.source, image.filepath, list(image.size), image.packed_file is not None]
+    """What tells a changed image apart without loading its pixels (image.size would, 1 s for an 8K EXR):
+    its source and file, the file's size and time or the packed file's size, a generated image's size."""
+    signature = [image.source, image.filepath, image.packed_file is not None]
     path = bpy.path.abspath(image.filepath, library=image.library)
-    if image.source == "FILE" and image.packed_file is None and os.path.isfile(path):
+    if image.packed_file is not None:
+        signature.append(image.packed_file.size)
+    elif image.source == "FILE" and os.path.isfile(path):
         stat = os.stat(path)
         signature += [stat.st_size, stat.st_mtime_ns]
+    if image.source == "GENERATED":
+        signature += [image.generated_width, image.generated_height]
     return signature
 
 

@@ -31,7 +31,8 @@ METHODS = {
 
 
 def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0, 0.0, 0.0),
-                   lookup_matrix=None, strength_scale=1.0, horizon_split=False, irradiance_cells=None):
+                   lookup_matrix=None, strength_scale=1.0, horizon_split=False, irradiance_cells=None,
+                   energy_map=None):
     """Split validated radiance (H x W x 3 float32, row 0 at the top) into ``count`` lights.
 
     The probe is seen through a Mapping node rotation (``rotation_euler_deg``, Blender XYZ
@@ -40,6 +41,8 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
     ``horizon_split`` cuts along the world's horizon first (see horizon.py); it needs a
     lookup that keeps the up axis (check with horizon_is_a_row) and at least two lights.
     ``irradiance_cells`` (irradiance.CoarseCells) is filled from the same sweep as the lights.
+    ``energy_map`` is the radiance's EnergyMap where the caller keeps one; by default it is made here
+    and freed before the sweep.
     """
     height, width = radiance.shape[:2]
     if not 1 <= count <= height * width:
@@ -58,7 +61,7 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
     if horizon_split and not horizon_is_a_row(lookup_matrix):
         raise ProbeError("a horizon split needs a lookup that keeps the world's up axis (no rotation, or a "
                          "turn about Z only); this one tilts it")
-    regions = _regions(EnergyMap(radiance), count, method, horizon_split)  # the energy map is freed before the sweep
+    regions = _regions(EnergyMap(radiance) if energy_map is None else energy_map, count, method, horizon_split)
     lights = region_lights(radiance, regions, lookup_matrix, strength_scale, irradiance_cells)
     return LightSet(lights=lights, width=width, height=height, method=method,
                     strength_scale=float(strength_scale),

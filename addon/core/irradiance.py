@@ -17,12 +17,10 @@ Irradiance is smooth, so the probe side is evaluated on a coarse grid of at most
 128 x 64 cells that tiles the image; each cell keeps the exact sum of its pixels'
 Y * dw * w, so n . (that sum) is the cell's exact irradiance wherever the whole cell
 faces n (only cells that straddle a normal's horizon are approximated). It is computed
-once per probe (``ProbeIrradiance``) and can be shared through ``cached_probe_irradiance``.
+once per probe (``ProbeIrradiance``); the add-on keeps it between runs (pipeline.DerivedWorld).
 """
 
-import hashlib
 import threading
-from collections import OrderedDict
 
 import numpy as np
 
@@ -32,7 +30,6 @@ from .sphere import column_azimuths, euler_xyz_matrix, row_polar_angles, row_sol
 
 NORMAL_COUNT = 1000
 GRID_WIDTH, GRID_HEIGHT = 128, 64
-CACHE_SIZE = 8
 CHUNK_PIXELS = 1 << 15  # pixels converted to float64 at a time: their 768 KB stay in cache
 CELLS_PER_STEP = 2048  # normals x cells per step: 16 MB
 
@@ -143,24 +140,3 @@ def irradiance_error(probe_irradiance, light_set, lookup_matrix=None):
     mean = probe.mean()
     error = (lights - probe) / mean if mean > 0.0 else lights - probe  # a black probe has black lights
     return {"rms": float(np.sqrt(np.mean(error * error))), "max": float(np.abs(error).max())}
-
-
-_cache = OrderedDict()
-
-
-def cached_probe_irradiance(radiance, key=None, cells=None):
-    """ProbeIrradiance of ``radiance`` (from its ``cells`` when given), reused while among
-    the CACHE_SIZE most recent.
-
-    ``key`` names the pixels (the file's sha256, say); by default the sha256 of the array.
-    """
-    if key is None:
-        pixels = np.ascontiguousarray(radiance)
-        key = hashlib.sha256(pixels.data).hexdigest() + str(pixels.shape) + str(pixels.dtype)
-    if key in _cache:
-        _cache.move_to_end(key)
-    else:
-        _cache[key] = ProbeIrradiance(radiance, cells=cells)
-        if len(_cache) > CACHE_SIZE:
-            _cache.popitem(last=False)
-    return _cache[key]

@@ -11,9 +11,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .energy import EnergyMap
 from .extract import extract_lights
 from .horizon import horizon_is_a_row
-from .irradiance import CoarseCells, ProbeIrradiance, cached_probe_irradiance, irradiance_error
+from .irradiance import CoarseCells, ProbeIrradiance, irradiance_error
 from .light_formats import DEFAULT_FORMAT, require_readable
 from .light_list import light_list_document
 from .lights import LightSet
@@ -34,26 +35,50 @@ class WorldLights:
     horizon_split: bool
 
 
-def world_lights(sources, count, method, horizon_split=False, constant_rgb=(0.0, 0.0, 0.0), strength=1.0,
-                 rotation_euler_deg=None, irradiance_key=None):
-    """Mix ``sources`` (world_mix.MapSource) and a uniform ``constant_rgb`` into one map and cut it into
-    ``count`` lights by ``method``. ``strength`` scales the whole world; ``rotation_euler_deg`` is the
-    rotation the light list records (by default the one the map's lookup holds); ``irradiance_key``
-    names the map's pixels for the irradiance cache (none: measured afresh)."""
-    world = mix_world_maps(sources, constant_rgb)
-    split = horizon_split and count > 1 and horizon_is_a_row(world.lookup_matrix)
+@dataclass
+class DerivedWorld:
+    """What a world map gives every light count, method, shadow rule and horizon split alike. With
+    ``keep`` its energy map and the probe's irradiance at the error's normals stay here after the first
+    run, so that the next one (the add-on's, blender/world_cache.py) skips them; without, the energy map
+    is freed before the sweep, as the command line wants for its peak memory."""
+    world_map: WorldMap
+    keep: bool = False
+    energy_map: EnergyMap = None
+    probe_irradiance: ProbeIrradiance = None
+
+    @property
+    def nbytes(self):
+        """The memory of its arrays, the world map's radiance included."""
+        return self.world_map.radiance.nbytes + (self.energy_map.energy.nbytes if self.energy_map else 0)
+
+
+def derive_world(sources, constant_rgb=(0.0, 0.0, 0.0), keep=False):
+    """The DerivedWorld of ``sources`` (world_mix.MapSource) mixed with a uniform ``constant_rgb``."""
+    return DerivedWorld(mix_world_maps(sources, constant_rgb), keep)
+
+
+def world_lights(world, count, method, horizon_split=False, strength=1.0, rotation_euler_deg=None):
+    """Cut the DerivedWorld ``world`` into ``count`` lights by ``method``. ``strength`` scales the whole
+    world; ``rotation_euler_deg`` is the rotation the light list records (by default the one the map's
+    lookup holds). Whatever ``world`` already holds gives the same bits as computing it afresh."""
+    world_map = world.world_map
+    radiance = world_map.radiance
+    split = horizon_split and count > 1 and horizon_is_a_row(world_map.lookup_matrix)
     if rotation_euler_deg is None:
-        rotation_euler_deg = rotation_euler_degrees(world.lookup_matrix)
-    cells = CoarseCells(*world.radiance.shape[:2])  # filled in extract_lights' own sweep over the image
-    light_set = extract_lights(world.radiance, count, method=method, rotation_euler_deg=rotation_euler_deg,
-                               lookup_matrix=world.lookup_matrix, strength_scale=strength * world.strength_scale,
-                               horizon_split=split, irradiance_cells=cells)
-    if irradiance_key is None:
-        probe_irradiance = ProbeIrradiance(cells=cells)
-    else:
-        probe_irradiance = cached_probe_irradiance(world.radiance, key=irradiance_key, cells=cells)
-    error = irradiance_error(probe_irradiance, light_set, lookup_matrix=world.lookup_matrix)
-    return WorldLights(world, light_set, error, split)
+        rotation_euler_deg = rotation_euler_degrees(world_map.lookup_matrix)
+    if world.keep and world.energy_map is None:
+        world.energy_map = EnergyMap(radiance)
+    # the irradiance error's cells are filled in extract_lights' own sweep over the image, when not known yet
+    cells = CoarseCells(*radiance.shape[:2]) if world.probe_irradiance is None else None
+    light_set = extract_lights(radiance, count, method=method, rotation_euler_deg=rotation_euler_deg,
+                               lookup_matrix=world_map.lookup_matrix,
+                               strength_scale=strength * world_map.strength_scale, horizon_split=split,
+                               irradiance_cells=cells, energy_map=world.energy_map)
+    probe_irradiance = ProbeIrradiance(cells=cells) if cells is not None else world.probe_irradiance
+    if world.keep:
+        world.probe_irradiance = probe_irradiance
+    error = irradiance_error(probe_irradiance, light_set, lookup_matrix=world_map.lookup_matrix)
+    return WorldLights(world_map, light_set, error, split)
 
 
 @dataclass(frozen=True)
@@ -96,8 +121,8 @@ def probe_file_lights(probe_paths, weights, options, recorded=None):
     sources = [MapSource(prepare_radiance(read_probe_pixels(path), options.force_aspect, name=path), weight, lookup)
                for path, weight in zip(probe_paths, weights)]
     loaded = time.perf_counter()
-    made = world_lights(sources, options.count, options.method, options.horizon_split, strength=options.strength,
-                        rotation_euler_deg=options.rotation)
+    made = world_lights(derive_world(sources), options.count, options.method, options.horizon_split,
+                        strength=options.strength, rotation_euler_deg=options.rotation)
     warning = None
     if options.horizon_split and not made.horizon_split:
         warning = ("one light cannot be split at the horizon" if options.count == 1 else

@@ -11,7 +11,7 @@ import pytest
 
 from addon.core.light_formats import FORMATS, format_of_suffix
 from addon.core.light_list import light_list_document
-from addon.core.pipeline import world_lights
+from addon.core.pipeline import derive_world, world_lights
 from addon.core.world_mix import MapSource
 from tests.conftest import REPO
 from tests.exr_files import write_exr
@@ -59,7 +59,7 @@ def test_the_light_list_is_the_same_bytes_on_any_number_of_threads(thread_limit,
     radiance = bright_probe(seed=22)
 
     def light_list_bytes():
-        made = world_lights([MapSource(radiance, 1.0, np.eye(3))], 256, "median-cut")
+        made = world_lights(derive_world([MapSource(radiance, 1.0, np.eye(3))]), 256, "median-cut")
         document = light_list_document(made.light_set, "probe.exr", "00",
                                        extra={"irradiance_error": made.irradiance_error})
         return repr(document).encode()
@@ -68,3 +68,24 @@ def test_the_light_list_is_the_same_bytes_on_any_number_of_threads(thread_limit,
     expected = light_list_bytes()
     thread_limit(threads)
     assert [light_list_bytes() for _ in range(3)] == [expected] * 3
+
+
+def test_a_kept_world_gives_the_bytes_of_a_fresh_one_for_every_count_method_and_split():
+    """The add-on's reruns reuse one DerivedWorld (its energy map and irradiance kept); each must give
+    exactly the light list of a world derived afresh, in whatever order the settings come."""
+    radiance = bright_probe(seed=23, height=128)
+    kept = derive_world([MapSource(radiance, 2.5, np.eye(3))], keep=True)
+
+    def light_list_bytes(world, count, method, split):
+        made = world_lights(world, count, method, horizon_split=split)
+        document = light_list_document(made.light_set, "probe.exr", "00",
+                                       extra={"irradiance_error": made.irradiance_error})
+        return repr(document).encode()
+
+    for count, method, split in [(64, "median-cut", False), (16, "variance", False), (256, "median-cut", True),
+                                 (16, "median-cut", False), (32, "variance", True)]:
+        fresh = derive_world([MapSource(radiance.copy(), 2.5, np.eye(3))])
+        assert light_list_bytes(kept, count, method, split) == light_list_bytes(fresh, count, method, split)
+        assert fresh.energy_map is None and fresh.probe_irradiance is None  # nothing kept without keep
+    assert kept.energy_map is not None and kept.probe_irradiance is not None
+    assert kept.nbytes == radiance.nbytes + radiance[:, :, 0].nbytes  # the radiance and its float32 energy

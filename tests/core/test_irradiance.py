@@ -7,7 +7,7 @@ from addon.core.color import luminance
 from addon.core.extract import METHODS, extract_lights
 from addon.core.lights import Light, LightSet
 from addon.core.irradiance import (
-    CoarseCells, ProbeIrradiance, cached_probe_irradiance, coarse_direction_sums, fibonacci_normals, irradiance_error)
+    CoarseCells, ProbeIrradiance, coarse_direction_sums, fibonacci_normals, irradiance_error)
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
 from addon.core.sphere import (
@@ -210,14 +210,6 @@ def test_the_error_does_not_depend_on_the_strength_even_at_its_extremes(strength
     assert scaled["max"] == pytest.approx(plain["max"], rel=1e-12)
 
 
-def test_cache_reuses_a_probe_by_its_pixels():
-    radiance = np.random.default_rng(4).random((8, 16, 3)).astype(np.float32)
-    first = cached_probe_irradiance(radiance)
-    assert cached_probe_irradiance(radiance.copy()) is first
-    assert cached_probe_irradiance(radiance * 2) is not first
-    assert cached_probe_irradiance(radiance, key="file-sha") is not first
-
-
 @pytest.mark.parametrize("name", SMALL_PROBES)
 def test_error_shrinks_as_lights_are_added_and_stays_in_bounds(shared_probe, name):
     radiance = prepare_radiance(read_probe_pixels(shared_probe(name)))
@@ -232,23 +224,6 @@ def test_error_shrinks_as_lights_are_added_and_stays_in_bounds(shared_probe, nam
         assert errors[1]["rms"] < 0.087 and errors[2]["rms"] < 0.02 and errors[2]["max"] < 0.085, (method, errors)
 
 
-def test_the_cache_keeps_the_most_recent_probes(monkeypatch):
-    from addon.core import irradiance
-
-    monkeypatch.setattr(irradiance, "_cache", irradiance.OrderedDict())
-    probes = [np.full((2, 4, 3), value, np.float32) for value in range(1, irradiance.CACHE_SIZE + 2)]
-    first = [cached_probe_irradiance(probe) for probe in probes[:irradiance.CACHE_SIZE]]
-    assert isinstance(first[0], ProbeIrradiance)
-    np.testing.assert_allclose(first[0].irradiance, ProbeIrradiance(probes[0]).irradiance)
-    assert cached_probe_irradiance(probes[0]) is first[0]  # used again: now the most recent
-    cached_probe_irradiance(probes[-1])  # one more than the cache holds: the least recent (probes[1]) goes
-    assert cached_probe_irradiance(probes[0]) is first[0]
-    assert cached_probe_irradiance(probes[1]) is not first[1]
-    same_bytes = probes[2].reshape(4, 2, 3)
-    assert cached_probe_irradiance(same_bytes) is not cached_probe_irradiance(probes[2])  # the shape is in the key
-    assert cached_probe_irradiance(probes[3].view(np.int32)) is not cached_probe_irradiance(probes[3])  # and the dtype
-
-
 def test_coarse_cells_are_exact_whatever_the_chunking(monkeypatch):
     """Bands of rows are summed in chunks of CHUNK_PIXELS; chunks of a few rows must add up the same."""
     from addon.core import irradiance
@@ -259,7 +234,7 @@ def test_coarse_cells_are_exact_whatever_the_chunking(monkeypatch):
     np.testing.assert_allclose(coarse_direction_sums(radiance), whole, rtol=1e-12, atol=1e-18)
 
 
-def test_cached_irradiance_from_cells_does_not_sweep_the_image_again(monkeypatch):
+def test_irradiance_from_cells_does_not_sweep_the_image_again(monkeypatch):
     # An 8 x 16 image on the 128 x 64 grid: one pixel a cell, so the cells' irradiance is the
     # full-resolution sum exactly.
     from addon.core import irradiance
@@ -267,15 +242,13 @@ def test_cached_irradiance_from_cells_does_not_sweep_the_image_again(monkeypatch
     radiance = np.random.default_rng(8).random((8, 16, 3)).astype(np.float32)
     cells = CoarseCells(8, 16)
     cells.add(0, luminance(radiance.astype(np.float64)))
-    monkeypatch.setattr(irradiance, "_cache", irradiance.OrderedDict())
 
     def no_second_sweep(*args, **kwargs):
         raise AssertionError("the image was swept again although its cells were given")
 
     monkeypatch.setattr(irradiance, "coarse_direction_sums", no_second_sweep)
-    probe = cached_probe_irradiance(radiance, key="file-sha", cells=cells)
+    probe = ProbeIrradiance(cells=cells)
     np.testing.assert_allclose(probe.irradiance, full_resolution_irradiance(radiance, probe.normals), rtol=1e-9)
-    assert cached_probe_irradiance(radiance, key="file-sha") is probe
 
 
 @settings(max_examples=40, deadline=None)

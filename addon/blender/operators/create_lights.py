@@ -5,19 +5,19 @@ import time
 import bpy
 
 from ...core.color import luminance
-from ...core.color_nodes import graded_radiance, grading_key
+from ...core.color_nodes import graded_radiance
 from ...core.light_formats import require_blender_suns_hold
 from ...core.light_list import light_list_document
 from ...core.pipeline import world_lights
 from ...core.probe import ProbeError
-from ...core.world_mix import MapSource
 from ..lamps import constellation_lamps, constellation_world, create_constellation
 from ..preview import show_region_preview
 from ..properties import LIGHT_OPTION_NAMES, light_options
 from ..render_settings import set_constellation_render_settings, uses_light_tree
 from ..rig import build_rig, followable_hdri, release_rotation_offset, remove_rig
 from ..shared_world import check_world_edits, release_world
-from ..world_probe import branches_note, find_world_probe, read_world_image
+from ..world_cache import world_pixels
+from ..world_probe import branches_note, find_world_probe
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
 
@@ -74,14 +74,9 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             probe = find_world_probe(context.scene.world)
             check_world_edits(context.scene, probe, self.hide_world_lighting, self.keep_glossy, followable_hdri(probe))
             progress.update(0.05)
-            pixels = {hdri.image: None for hdri in probe.hdris}  # each image read once, however often it is used
-            for image in pixels:
-                pixels[image] = read_world_image(image)
+            pixels, derived = world_pixels(probe, _graded)
             progress.update(0.5)
-            sources = [MapSource(_graded(hdri, pixels[hdri.image]), hdri.strength, hdri.lookup_matrix,
-                                 hdri.texture.interpolation) for hdri in probe.hdris]
-            made = world_lights(sources, self.count, self.method, self.horizon_split, probe.constant_rgb,
-                                irradiance_key=_irradiance_key(probe, pixels))
+            made = world_lights(derived, self.count, self.method, self.horizon_split)
             return probe, pixels, made
         finally:
             progress.end()
@@ -169,15 +164,6 @@ def _light_list(probe, pixels, made, options):
     return light_list_document(made.light_set, pixels[main.image].source_path, pixels[main.image].sha256,
                                extra={"irradiance_error": made.irradiance_error, "blender": blender},
                                sun_angle_rule=options.shadow_softness, sun_angle_scale=options.angle_scale)
-
-
-def _irradiance_key(probe, pixels):
-    """Names the world map's pixels for the irradiance cache: every image, grading, weight, lookup and
-    interpolation."""
-    parts = [f"{pixels[hdri.image].sha256}:{pixels[hdri.image].radiance.shape}:{grading_key(hdri.grading)}:"
-             f"{hdri.strength!r}:{hdri.lookup_matrix.tobytes().hex()}:{hdri.texture.interpolation}"
-             for hdri in probe.hdris]
-    return "|".join(parts + [repr(probe.constant_rgb)])
 
 
 def _describe(probe):
