@@ -27,6 +27,7 @@ from .radiance import read_radiance
 EXR_MAGIC = b"\x76\x2f\x31\x01"
 RADIANCE_MAGICS = (b"#?RADIANCE", b"#?RGBE")
 EXR_ROWS_PER_READ = 256  # EXR scanlines per call: a multiple of every compression's block of lines
+INTERLEAVE_PIXELS = 1 << 17  # pixels of a band interleaved at a time: their 1.5 MB of RGB stay in cache
 
 
 def read_probe_pixels(path):
@@ -91,8 +92,12 @@ def _read_exr_pixels(exr, path, window, names, float_type):
             raise out_of_memory(what, pixels.nbytes) from None
         except Exception:
             raise ProbeError(f"{path}: the EXR file is truncated or corrupt (its pixels cannot be decoded)") from None
-        for channel, plane in enumerate(planes):
-            pixels[start:stop, :, channel] = np.frombuffer(plane, np.float32).reshape(stop - start, width)
+        planes = [np.frombuffer(plane, np.float32).reshape(stop - start, width) for plane in planes]
+        step = max(1, INTERLEAVE_PIXELS // width)  # each channel's strided writes then hit the cache
+        for row in range(start, stop, step):
+            end = min(row + step, stop)
+            for channel, plane in enumerate(planes):
+                pixels[row:end, :, channel] = plane[row - start:end - start]
     return pixels if len(wanted) == 3 else pixels[:, :, 0]
 
 

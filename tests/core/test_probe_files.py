@@ -417,3 +417,16 @@ def test_file_sha256_reads_the_whole_file_in_chunks(tmp_path):
     data = np.random.default_rng(3).integers(0, 256, 3 * (1 << 20) + 17, dtype=np.uint8).tobytes()
     (tmp_path / "big.bin").write_bytes(data)
     assert file_sha256(tmp_path / "big.bin") == hashlib.sha256(data).hexdigest()
+
+
+@pytest.mark.parametrize("interleave_pixels", [1, 40 * 3, 40 * 7 + 5])
+def test_exr_bands_interleaved_in_pieces_give_every_pixel_in_its_place(tmp_path, monkeypatch, interleave_pixels):
+    """Each band of rows is interleaved into RGB a few rows at a time (rows that stay in cache); pieces
+    that do not divide the band, nor the bands the image, must still put every value where it was."""
+    from addon.core import probe_file
+
+    rgb = np.random.default_rng(31).random((300, 40, 3), dtype=np.float32)  # two bands of rows
+    path = tmp_path / "a.exr"
+    write_exr(path, {"RGB": rgb})
+    monkeypatch.setattr(probe_file, "INTERLEAVE_PIXELS", interleave_pixels)
+    np.testing.assert_array_equal(read_probe_pixels(path), rgb)
