@@ -8,6 +8,11 @@ side (its energy per column, or per row) is one pass over the region's pixels.
 Memory rather than a summed-area table: a float64 table of a 16K probe is 1 GB, twice
 the energy it sums, and it is not needed - every round of a cut reads each pixel about
 once, which costs about what building the table did (docs/measurements.md).
+
+The cumulative energies the median cut asks for are remembered by region (read-only arrays): the
+add-on keeps a world's energy map between runs (blender/world_cache.py), and the next cut, with
+another light count, asks again for the same regions' - the larger ones, whose passes cost most.
+A few MB at most: each round of cuts tiles the image with regions, and a region keeps one side.
 """
 
 import numpy as np
@@ -17,6 +22,7 @@ from .parallel import bands, in_threads
 from .sphere import row_solid_angles
 
 CHUNK_PIXELS = 1 << 16  # float32 pixels converted to float64 per step: they stay in cache
+REMEMBERED_CUMULATIVES = 1 << 14  # regions whose cumulative energy is kept; past that, forgotten and begun again
 
 
 class EnergyMap:
@@ -32,6 +38,7 @@ class EnergyMap:
                         out=self.energy[rows])
 
         in_threads(fill, bands(height, max(1, height * width // CHUNK_PIXELS)))  # bands that stay in cache
+        self.cumulatives = {}  # (axis, region) -> its cumulative energy along that axis
 
     def region_energy(self, x0, y0, x1, y1):
         return float(self.column_profile(x0, y0, x1, y1).sum())
@@ -64,11 +71,22 @@ class EnergyMap:
 
     def column_cumulative(self, x0, y0, x1, y1):
         """Energy of the rectangle left of each column boundary x0 .. x1 (0 first, total last)."""
-        return _cumulative(self.column_profile(x0, y0, x1, y1))
+        return self._remembered("columns", (x0, y0, x1, y1), self.column_profile)
 
     def row_cumulative(self, x0, y0, x1, y1):
         """Energy of the rectangle above each row boundary y0 .. y1 (0 first, total last)."""
-        return _cumulative(self.row_profile(x0, y0, x1, y1))
+        return self._remembered("rows", (x0, y0, x1, y1), self.row_profile)
+
+    def _remembered(self, axis, region, profile):
+        key = (axis, tuple(int(edge) for edge in region))
+        cumulative = self.cumulatives.get(key)
+        if cumulative is None:
+            cumulative = _cumulative(profile(*region))
+            cumulative.flags.writeable = False
+            if len(self.cumulatives) >= REMEMBERED_CUMULATIVES:
+                self.cumulatives.clear()
+            self.cumulatives[key] = cumulative
+        return cumulative
 
 
 def _cumulative(profile):

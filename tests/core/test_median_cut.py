@@ -272,3 +272,26 @@ def test_a_float32_lookup_matrix_is_used_in_double_precision():
     lookup = oracles.euler_xyz(10.0, 20.0, 30.0).astype(np.float32)
     assert extract_lights(radiance, 5, lookup_matrix=lookup).lights == extract_lights(
         radiance, 5, lookup_matrix=lookup.astype(np.float64)).lights
+
+
+def test_a_kept_energy_map_cuts_again_without_summing_the_regions_it_already_summed(monkeypatch):
+    """The add-on keeps a world's energy map: a rerun with fewer lights finds every cumulative energy it
+    needs remembered, and with more, the same regions as a fresh map, whatever the memory's bound."""
+    from addon.core import energy
+
+    radiance = np.random.default_rng(41).random((64, 128, 3), dtype=np.float32) ** 6
+    kept = EnergyMap(radiance)
+    assert median_cut_regions(kept, 64) == median_cut_regions(EnergyMap(radiance), 64)
+
+    def no_pass(*region):
+        raise AssertionError(f"region {region} summed again")
+
+    monkeypatch.setattr(kept, "column_profile", no_pass)
+    monkeypatch.setattr(kept, "row_profile", no_pass)
+    for count in (1, 5, 16, 33, 64):
+        assert median_cut_regions(kept, count) == median_cut_regions(EnergyMap(radiance), count)
+    monkeypatch.setattr(energy, "REMEMBERED_CUMULATIVES", 3)
+    small = EnergyMap(radiance)
+    for count in (16, 200, 7):
+        assert median_cut_regions(small, count) == median_cut_regions(EnergyMap(radiance), count)
+        assert len(small.cumulatives) <= 3
