@@ -37,11 +37,10 @@ class _KeptWorld:
 
     @property
     def nbytes(self):
-        """Its arrays: each image's radiance, and the world map and energy map where they are others."""
-        arrays = {id(pixels.radiance): pixels.radiance.nbytes for pixels in self.pixels.values()}
-        arrays[id(self.derived.world_map.radiance)] = self.derived.world_map.radiance.nbytes
-        energy = self.derived.energy_map
-        return sum(arrays.values()) + (energy.energy.nbytes if energy is not None else 0)
+        """The derived world's arrays, and each image's radiance where the world map is another array."""
+        world_radiance = self.derived.world_map.radiance
+        return self.derived.nbytes + sum(found.radiance.nbytes for found in self.pixels.values()
+                                         if found.radiance is not world_radiance)
 
 
 _kept = None

@@ -48,8 +48,10 @@ class DerivedWorld:
 
     @property
     def nbytes(self):
-        """The memory of its arrays, the world map's radiance included."""
-        return self.world_map.radiance.nbytes + (self.energy_map.energy.nbytes if self.energy_map else 0)
+        """The memory of its arrays: the world map's radiance, the energy map and its remembered cumulatives."""
+        energy = self.energy_map
+        kept = 0 if energy is None else energy.energy.nbytes + sum(c.nbytes for c in energy.cumulatives.values())
+        return self.world_map.radiance.nbytes + kept
 
 
 def derive_world(sources, constant_rgb=(0.0, 0.0, 0.0), keep=False):

@@ -88,4 +88,6 @@ def test_a_kept_world_gives_the_bytes_of_a_fresh_one_for_every_count_method_and_
         assert light_list_bytes(kept, count, method, split) == light_list_bytes(fresh, count, method, split)
         assert fresh.energy_map is None and fresh.probe_irradiance is None  # nothing kept without keep
     assert kept.energy_map is not None and kept.probe_irradiance is not None
-    assert kept.nbytes == radiance.nbytes + radiance[:, :, 0].nbytes  # the radiance and its float32 energy
+    remembered = sum(cumulative.nbytes for cumulative in kept.energy_map.cumulatives.values())
+    assert remembered > 0  # the median cut's cumulative energies
+    assert kept.nbytes == radiance.nbytes + radiance[:, :, 0].nbytes + remembered  # and the float32 energy
