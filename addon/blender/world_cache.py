@@ -10,10 +10,11 @@ and its pixels' origin: the file's device, inode, size, modification and status-
 file replaced by another of the same size, its modification time set back, still has another inode
 or status-change time), the packed file's sha256, or a generated image's settings; and every
 Environment Texture's colour nodes (core.color_nodes.grading_key), lookup matrix, strength and
-interpolation, and the uniform colour. Nothing
-is kept or reused for an image with unsaved edits (``is_dirty``), nor kept from a file image whose
-pixels Blender held before the read: they may be older than the file, and a later reload could not
-be told apart. Nothing is kept, and the kept world is dropped, when free memory is less than it takes.
+interpolation, and the uniform colour. Nothing is kept or reused for an image with unsaved edits
+(``is_dirty``). Pixels Blender held before the read (a world shown in a viewport) may be older than
+the file, and a later reload could not be told apart: they are kept only where the file, decoded
+once more, gives the same (a linear EXR or .hdr, not packed). Nothing is kept, and the kept world
+is dropped, when free memory is less than it takes.
 """
 
 import hashlib
@@ -21,12 +22,14 @@ import os
 from dataclasses import dataclass
 
 import bpy
+import numpy as np
 
 from ..core.color_nodes import grading_key
 from ..core.pipeline import DerivedWorld, derive_world
-from ..core.probe import free_memory_bytes
+from ..core.probe import ProbeError, free_memory_bytes, prepare_radiance
+from ..core.probe_file import read_probe_pixels
 from ..core.world_mix import MapSource
-from .world_probe import read_world_image
+from .world_probe import SCENE_LINEAR_SPACES, read_world_image
 
 
 @dataclass
@@ -56,13 +59,13 @@ def world_pixels(probe, lighting_radiance):
         _kept = None  # the last world's arrays go before this one's are read
     if _kept is not None:
         return {hdri.image: _kept.pixels[hdri.image.name] for hdri in probe.hdris}, _kept.derived
-    read_from_source = all(not (image.source == "FILE" and image.has_data) for image in _images(probe))
+    held = [image for image in _images(probe) if image.source == "FILE" and image.has_data]
     pixels = {hdri.image: None for hdri in probe.hdris}
     for image in pixels:
         pixels[image] = read_world_image(image)
+    keep = key is not None and all(_holds_the_file(image, pixels[image]) for image in held)
     sources = [MapSource(lighting_radiance(hdri, pixels[hdri.image]), hdri.strength, hdri.lookup_matrix,
                          hdri.texture.interpolation) for hdri in probe.hdris]
-    keep = key is not None and read_from_source
     derived = derive_world(sources, probe.constant_rgb, keep=keep)
     if keep and _world_key(probe) == key:  # unchanged while it was read
         kept = _KeptWorld(key, {image.name: found for image, found in pixels.items()}, derived)
@@ -86,6 +89,20 @@ def release_kept_world():
 def release_on_load(*_):
     """load_post handler: another file's images are others."""
     release_kept_world()
+
+
+def _holds_the_file(image, found):
+    """Whether the pixels Blender held for ``image`` (``found``, as read from them) are its file's now:
+    decoded from the file on disk (EXR through OpenEXR, .hdr by the core, both Blender's values exactly
+    in a linear space) they are the same. Then a reload brings the same pixels, and they can be kept."""
+    colorspace = image.colorspace_settings
+    if image.packed_file is not None or not (colorspace.is_data or colorspace.name in SCENE_LINEAR_SPACES):
+        return False
+    try:
+        from_file = prepare_radiance(read_probe_pixels(found.source_path), name=found.source_path)
+    except (ProbeError, MemoryError):
+        return False
+    return from_file.shape == found.radiance.shape and np.array_equal(from_file, found.radiance)
 
 
 def _memory_holds(nbytes):

@@ -189,3 +189,17 @@ def test_loading_another_file_forgets_the_kept_world(empty_file, tmp_path):
     assert world_cache.kept_megabytes() > 0.0
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     assert world_cache.kept_megabytes() == 0.0
+
+
+@pytest.mark.parametrize("probe", ["exr", "probulator/grace.hdr"])
+def test_pixels_blender_already_holds_are_kept_where_the_file_gives_the_same(empty_file, tmp_path, counted_reads,
+                                                                              shared_probe, probe):
+    """A world shown in a viewport before the first run: its file, decoded once more, is what Blender
+    holds, so the reruns reuse it."""
+    path = write_spot_probe(tmp_path / "sky.exr", "east") if probe == "exr" else shared_probe(probe)
+    _, texture, _ = environment_world(empty_file, path)
+    width, height = texture.image.size  # Blender decodes the image, as a viewport showing it does
+    texture.image.pixels.foreach_get(np.empty(width * height * 4, np.float32))
+    first = light_list_bytes(tmp_path, count=16)
+    assert light_list_bytes(tmp_path, count=16) == first and len(counted_reads) == 1
+    assert first == uncached_bytes(tmp_path, count=16)
