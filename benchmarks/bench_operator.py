@@ -7,7 +7,8 @@ another light count in the same session, as an artist who tries 16, 32, 64, then
     .venv/bin/python benchmarks/bench_operator.py --profile 30             # where the first run's time goes
 
 The world is Debevec's Grace Cathedral (../shared/hdri) upsampled bilinearly to 8192 x 4096 and written
-once as a half-float ZIP EXR to the temporary folder (--probes), never into the repository. Each of
+once as a half-float ZIP EXR (or with --format hdr a run-length .hdr) to the temporary folder
+(--probes), never into the repository. Each of
 --repeats fresh processes imports bpy, registers the add-on, loads the image into an Environment
 Texture world, runs Create Lights with 256 lights (the first run), then once with each of --counts (the
 reruns, in that order, so each one changes the count); the table shows the median of the processes, the
@@ -42,6 +43,8 @@ FIRST_COUNT = 256
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--counts", type=int, nargs="+", default=[16, 32, 64, 256], help="the reruns' light counts")
+    parser.add_argument("--format", default="exr", choices=["exr", "hdr"], help="the world's file: half ZIP EXR "
+                                                                                 "(default) or run-length .hdr")
     parser.add_argument("--repeats", type=int, default=3, help="fresh processes of each checkout; the median is shown")
     parser.add_argument("--probes", default=os.path.join(tempfile.gettempdir(), "median-cut-benchmark-probes"),
                         help="folder for the 8K EXR (made on first use)")
@@ -57,7 +60,7 @@ def main():
     if arguments.session:
         checkout, probe, counts = arguments.session
         return session(checkout, probe, [int(count) for count in counts.split(",") if count], arguments.profile)
-    probe = benchmark_probe(arguments.probes)
+    probe = benchmark_probe(arguments.probes, arguments.format)
     if arguments.profile:
         return subprocess.run([sys.executable, __file__, "--session", REPO, probe, "", "--profile",
                                str(arguments.profile)], check=True).returncode
@@ -74,8 +77,8 @@ def main():
             results[name].append(run_session(checkout, probe, arguments.counts))
         loads.append(load_average())
     report = "\n".join([f"{time.strftime('%Y-%m-%d %H:%M')}. {machine_report(loads)}",
-                        f"\nCreate Lights on {os.path.basename(probe)} ({WIDTH}x{WIDTH // 2} half-float EXR, "
-                        f"Grace Cathedral upsampled); median of {arguments.repeats} fresh processes; seconds",
+                        f"\nCreate Lights on {os.path.basename(probe)} ({WIDTH}x{WIDTH // 2}, Grace Cathedral "
+                        f"upsampled); median of {arguments.repeats} fresh processes; seconds",
                         table(results, arguments.counts)])
     print(report)
     if arguments.record:
@@ -162,14 +165,14 @@ def create_lights(bpy, count):
     return time.perf_counter() - started
 
 
-def benchmark_probe(folder):
-    """``folder``/grace_8192.exr, made by bench_end_to_end's probe writer in a process of its own (so
+def benchmark_probe(folder, fmt):
+    """``folder``/grace_8192.FMT, made by bench_end_to_end's probe writer in a process of its own (so
     that this one, whose children's peak memory counts its pages, stays small)."""
-    path = os.path.join(folder, f"grace_{WIDTH}.exr")
+    path = os.path.join(folder, f"grace_{WIDTH}.{fmt}")
     if not os.path.exists(path):
         os.makedirs(folder, exist_ok=True)
         subprocess.run([sys.executable, os.path.join(BENCHMARKS, "bench_end_to_end.py"), "--worker", "probe",
-                        path, str(WIDTH), "exr"], check=True)
+                        path, str(WIDTH), fmt], check=True)
     return path
 
 

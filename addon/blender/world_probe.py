@@ -28,7 +28,8 @@ from ..core.color_nodes import (MATH_OPERATIONS, VECTOR_MATH_OPERATIONS, BrightC
                                HueSaturationValue, Invert, Math, MixColor, RGBCurves, VectorMath, apply_grading)
 from ..core.mapping import axis_mapping_matrix, vector_transform_matrix
 from ..core.probe import ProbeError, prepare_radiance
-from ..core.probe_file import EXR_MAGIC, file_sha256, read_exr
+from ..core.probe_file import EXR_MAGIC, RADIANCE_MAGICS, file_sha256, read_exr
+from ..core.radiance import HEADER_BYTES, read_header, read_radiance
 from ..core.srgb import srgb_to_linear
 from .world_visibility import added_node_names
 
@@ -109,7 +110,7 @@ class ProbePixels:
     radiance: np.ndarray  # H x W x 3 float32 scene-linear, row 0 at the top
     source_path: str
     sha256: str
-    reader: str  # "OpenEXR" or "image.pixels"
+    reader: str  # "OpenEXR", "Radiance .hdr (core)" or "image.pixels"
 
 
 @dataclass(frozen=True)
@@ -171,8 +172,8 @@ def branches_note(branches):
 
 
 def read_world_image(image):
-    """ProbePixels of ``image``: an EXR on disk through OpenEXR, anything else (packed,
-    generated, .hdr, 8-bit) through ``image.pixels`` as Blender decodes it for rendering."""
+    """ProbePixels of ``image``: an EXR on disk through OpenEXR, a .hdr on disk by the core's decoder,
+    anything else (packed, generated, 8-bit) through ``image.pixels`` as Blender decodes it for rendering."""
     if image.source not in ("FILE", "GENERATED"):
         raise ProbeError(f"Image '{image.name}' is a {image.source.lower()} image; use a single still image")
     if image.source == "FILE" and image.packed_file is None:
@@ -191,29 +192,46 @@ def read_world_image(image):
 
 def read_file_image(image, path):
     """(H x W x C float32 pixels top row first, their reader) of ``image``, loaded from its file at
-    ``path``: through OpenEXR where that gives exactly what Blender renders, else as Blender decodes it."""
-    pixels, reader = _read_exr_file(image, path)
+    ``path``: straight from the file where that gives exactly what Blender renders, else as Blender decodes it."""
+    pixels, reader = _read_probe_file(image, path)
     if pixels is None:
         pixels, reader = _read_image_pixels(image), "image.pixels"
     return pixels, reader
 
 
-def _read_exr_file(image, path):
-    """Pixels through OpenEXR when that gives exactly what Blender renders, else (None, None).
-    An image whose pixels Blender holds already (shown in a viewport, say) is copied from
+def _read_probe_file(image, path):
+    """Pixels from the file when that gives exactly what Blender renders, else (None, None): an EXR
+    through OpenEXR, a .hdr stored top row first by the core's decoder (OpenImageIO's values bit for
+    bit, as Blender reads .hdr), in a linear colour space. Faster than Blender's loader, and Blender then holds no copy
+    of its own. An image whose pixels Blender holds already (shown in a viewport, say) is copied from
     them instead: that is faster than decoding the file again, and the same values."""
     colorspace = image.colorspace_settings
     if image.is_dirty or image.has_data or not (colorspace.is_data or colorspace.name in SCENE_LINEAR_SPACES):
         return None, None
     with open(path, "rb") as handle:
-        if not handle.read(4).startswith(EXR_MAGIC):
-            return None, None
-    if not _openexr_importable():
+        magic = handle.read(10)
+    if magic.startswith(RADIANCE_MAGICS) and _radiance_as_stored(path):
+        reader, read = "Radiance .hdr (core)", read_radiance
+    elif magic.startswith(EXR_MAGIC) and _openexr_importable():
+        reader, read = "OpenEXR", read_exr
+    else:
         return None, None
     try:
-        return read_exr(path), "OpenEXR"
-    except ProbeError:  # a layout OpenEXR's reader does not take (e.g. multi-layer): Blender's reader decides
+        return read(path), reader
+    except ProbeError:  # a layout the decoder does not take (e.g. multi-layer EXR): Blender's reader decides
         return None, None
+
+
+def _radiance_as_stored(path):
+    """Whether a .hdr's resolution line keeps its rows top first and its columns left first (-Y H +X W):
+    Blender shows every .hdr as its pixels are stored, where the core turns the others as the line says."""
+    with open(path, "rb") as handle:
+        head = handle.read(HEADER_BYTES)
+    try:
+        _, _, flip_rows, flip_columns, _ = read_header(path, head)
+    except ProbeError:  # Blender's reader decides
+        return False
+    return not (flip_rows or flip_columns)
 
 
 @functools.cache

@@ -12,6 +12,7 @@ from addon.core.probe import ProbeError
 from addon.core.srgb import srgb_to_linear
 
 from addon.blender.world_visibility import hide_world_lighting
+from tests.core.test_rgbe import write_radiance
 from tests.exr_files import write_exr
 
 from .worlds import add_environment_background, add_mapping, environment_world, generated_image, join_shaders, new_world
@@ -383,3 +384,18 @@ def test_lookup_stages_say_where_each_rotation_is_stored(empty_file):
     assert [h.index for h in probe.stages[0].rotation_holders] == [0, 1, 2]
     assert probe.stages[0].rotation_holders[0].path == "texture_mapping.rotation"
     assert probe.strength_holder.struct == background.inputs["Strength"] and probe.strength == pytest.approx(1.5)
+
+
+@pytest.mark.parametrize("orientation, columns", [(b"-Y", b"+X"), (b"+Y", b"+X"), (b"-Y", b"-X"), (b"+Y", b"-X")])
+def test_hdr_through_the_core_matches_blenders_own_pixels(tmp_path, orientation, columns):
+    rgbe = np.random.default_rng(5).integers(0, 256, (16, 32, 4), dtype=np.uint8)
+    rgbe[..., 3] = np.random.default_rng(6).integers(120, 140, (16, 32))  # radiance from 2^-16 to 2^3
+    image = bpy.data.images.load(str(write_radiance(tmp_path / "probe.hdr", rgbe, orientation, columns)))
+    from_file = read_world_image(image)
+    image.pixels.foreach_get(np.empty(16 * 32 * 4, np.float32))  # Blender loads the pixels
+    held = read_world_image(image)
+    # Blender shows a .hdr as stored, whatever its resolution line says: only those stored top row
+    # first and left column first are read by the core
+    core = (orientation, columns) == (b"-Y", b"+X")
+    assert (from_file.reader, held.reader) == ("Radiance .hdr (core)" if core else "image.pixels", "image.pixels")
+    assert np.array_equal(from_file.radiance, held.radiance)
