@@ -203,3 +203,16 @@ def test_pixels_blender_already_holds_are_kept_where_the_file_gives_the_same(emp
     first = light_list_bytes(tmp_path, count=16)
     assert light_list_bytes(tmp_path, count=16) == first and len(counted_reads) == 1
     assert first == uncached_bytes(tmp_path, count=16)
+
+
+def test_another_grading_of_the_image_is_another_world(empty_file, tmp_path, counted_reads):
+    world, texture, background = environment_world(empty_file, write_spot_probe(tmp_path / "sky.exr", "east"))
+    gamma = world.node_tree.nodes.new("ShaderNodeGamma")
+    world.node_tree.links.new(texture.outputs["Color"], gamma.inputs["Color"])
+    world.node_tree.links.new(gamma.outputs["Color"], background.inputs["Color"])
+    gamma.inputs["Gamma"].default_value = 2.2
+    squared = light_list_bytes(tmp_path, count=8)
+    gamma.inputs["Gamma"].default_value = 1.0
+    unit = light_list_bytes(tmp_path, count=8)
+    assert len(counted_reads) == 2 and unit != squared
+    assert unit == uncached_bytes(tmp_path, count=8)
