@@ -39,12 +39,14 @@ class WorldLights:
 class DerivedWorld:
     """What a world map gives every light count, method, shadow rule and horizon split alike. With
     ``keep`` its energy map and the probe's irradiance at the error's normals stay here after the first
-    run, so that the next one (the add-on's, blender/world_cache.py) skips them; without, the energy map
-    is freed before the sweep, as the command line wants for its peak memory."""
+    run, so that the next one (the add-on's, blender/world_cache.py) skips them, and so do the last
+    run's lights, for a rerun that changes nothing they depend on (only the shadows, say); without,
+    the energy map is freed before the sweep, as the command line wants for its peak memory."""
     world_map: WorldMap
     keep: bool = False
     energy_map: EnergyMap = None
     probe_irradiance: ProbeIrradiance = None
+    last_lights: tuple = None  # (the settings world_lights was given, the WorldLights it made)
 
     @property
     def nbytes(self):
@@ -63,6 +65,9 @@ def world_lights(world, count, method, horizon_split=False, strength=1.0, rotati
     """Cut the DerivedWorld ``world`` into ``count`` lights by ``method``. ``strength`` scales the whole
     world; ``rotation_euler_deg`` is the rotation the light list records (by default the one the map's
     lookup holds). Whatever ``world`` already holds gives the same bits as computing it afresh."""
+    settings = (count, method, bool(horizon_split), float(strength), rotation_euler_deg)
+    if world.last_lights is not None and world.last_lights[0] == settings:
+        return world.last_lights[1]
     world_map = world.world_map
     radiance = world_map.radiance
     split = horizon_split and count > 1 and horizon_is_a_row(world_map.lookup_matrix)
@@ -80,7 +85,10 @@ def world_lights(world, count, method, horizon_split=False, strength=1.0, rotati
     if world.keep:
         world.probe_irradiance = probe_irradiance
     error = irradiance_error(probe_irradiance, light_set, lookup_matrix=world_map.lookup_matrix)
-    return WorldLights(world_map, light_set, error, split)
+    made = WorldLights(world_map, light_set, error, split)
+    if world.keep:
+        world.last_lights = (settings, made)
+    return made
 
 
 @dataclass(frozen=True)

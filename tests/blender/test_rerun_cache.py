@@ -65,8 +65,10 @@ def points_at(direction, spot):
 
 
 RERUNS = [dict(count=16), dict(count=32, method="variance"), dict(count=8, shadow_softness="spread"),
-          dict(count=16, horizon_split=True, shadow_softness="region"), dict(count=4, method="variance",
-                                                                             horizon_split=True)]
+          dict(count=16, horizon_split=True, shadow_softness="region"),
+          dict(count=4, method="variance", horizon_split=True),
+          dict(count=4, method="variance", horizon_split=True, shadow_softness="spread", angle_scale=0.5,
+               hide_world_lighting=False)]  # the last run's lights, other shadows and world lighting
 
 
 def test_reruns_read_the_world_once_and_give_the_bytes_of_a_fresh_read(empty_file, tmp_path, counted_reads):

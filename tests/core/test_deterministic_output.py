@@ -91,3 +91,14 @@ def test_a_kept_world_gives_the_bytes_of_a_fresh_one_for_every_count_method_and_
     remembered = sum(cumulative.nbytes for cumulative in kept.energy_map.cumulatives.values())
     assert remembered > 0  # the median cut's cumulative energies
     assert kept.nbytes == radiance.nbytes + radiance[:, :, 0].nbytes + remembered  # and the float32 energy
+
+
+def test_a_rerun_with_the_same_settings_is_given_the_last_lights_without_cutting_again(monkeypatch):
+    from addon.core import pipeline
+
+    kept = derive_world([MapSource(bright_probe(seed=24, height=32), 1.0, np.eye(3))], keep=True)
+    first = world_lights(kept, 16, "median-cut")
+    monkeypatch.setattr(pipeline, "extract_lights", lambda *args, **kwargs: pytest.fail("cut again"))
+    assert world_lights(kept, 16, "median-cut") is first
+    with pytest.raises(pytest.fail.Exception):
+        world_lights(kept, 16, "median-cut", horizon_split=True)  # other settings: other lights
