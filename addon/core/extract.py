@@ -6,6 +6,7 @@ from typing import Callable
 import numpy as np
 
 from .energy import EnergyMap
+from .fit_lights import MAX_FIT_LIGHTS, fitted_lights
 from .horizon import horizon_halves, horizon_is_a_row, share_counts
 from .lights import LightSet, region_lights
 from .median_cut import median_cut_regions
@@ -16,10 +17,13 @@ from .variance_cut import variance_cut_regions
 
 @dataclass(frozen=True)
 class Method:
-    """A way of cutting the probe into one region per light, as every interface names and shows it."""
+    """A way of turning the probe into lights, as every interface names and shows it: a cut into one
+    region per light, whose lights are the regions' (lights.region_lights), or, where ``fitted``, whose
+    lights are only the start of a fit to the probe's irradiance (fit_lights.fitted_lights)."""
     label: str
     description: str
     regions: Callable  # (EnergyMap, count[, bounds]) -> [(x0, y0, x1, y1)]
+    fitted: bool = False
 
 
 METHODS = {
@@ -27,6 +31,10 @@ METHODS = {
     "variance": Method("Variance", "Viriyothai & Debevec 2009: every cut minimises the halves' energy-weighted "
                                    "spread; usually a lower irradiance error, about 2-3x slower",
                        variance_cut_regions),
+    "fit": Method("Fit", "Directions and energies fitted to the world's irradiance, from the variance cut and "
+                         "spherical k-means: the lowest irradiance error for few lights (1 to 16); energies are "
+                         f"no longer equal; at most {MAX_FIT_LIGHTS} lights, no horizon split",
+                  variance_cut_regions, fitted=True),
 }
 
 
@@ -55,11 +63,20 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
     lookup_matrix = np.asarray(lookup_matrix, np.float64)
     if not np.all(np.isfinite(lookup_matrix)) or np.linalg.det(lookup_matrix) == 0.0:
         raise ProbeError("the lookup matrix must be finite and invertible")
+    if horizon_split and METHODS[method].fitted:
+        raise ProbeError(f"the {method} method places its lights freely and cannot split at the horizon; "
+                         "turn the horizon split off or use median-cut or variance")
     if horizon_split and not horizon_is_a_row(lookup_matrix):
         raise ProbeError("a horizon split needs a lookup that keeps the world's up axis (no rotation, or a "
                          "turn about Z only); this one tilts it")
+    if METHODS[method].fitted and count > MAX_FIT_LIGHTS:
+        raise ProbeError(f"the {method} method places at most {MAX_FIT_LIGHTS} lights, got {count}; "
+                         "use the variance cut for more")
     regions = _regions(EnergyMap(radiance), count, method, horizon_split)  # the energy map is freed before the sweep
-    lights = region_lights(radiance, regions, lookup_matrix, strength_scale, irradiance_cells)
+    if METHODS[method].fitted:
+        lights = fitted_lights(radiance, count, regions, lookup_matrix, strength_scale, irradiance_cells)
+    else:
+        lights = region_lights(radiance, regions, lookup_matrix, strength_scale, irradiance_cells)
     return LightSet(lights=lights, width=width, height=height, method=method,
                     strength_scale=float(strength_scale),
                     rotation_euler_deg=tuple(float(a) for a in rotation_euler_deg), horizon_split=horizon_split)

@@ -138,10 +138,15 @@ def irradiance_error(probe_irradiance, light_set, lookup_matrix=None):
         lookup_matrix = euler_xyz_matrix(light_set.rotation_euler_deg)
     directions = np.array([light.direction for light in light_set.lights]) @ np.asarray(lookup_matrix).T
     strengths = np.array([light.strength for light in light_set.lights]) / light_set.strength_scale
-    lights = np.maximum(probe_irradiance.normals @ directions.T, 0.0) @ strengths
+    return relative_error(probe_irradiance, np.maximum(probe_irradiance.normals @ directions.T, 0.0) @ strengths)
+
+
+def relative_error(probe_irradiance, irradiance):
+    """{"rms": .., "max": ..} of ``irradiance`` (luminance, strength 1, at the probe's normals) against the
+    probe's, relative to the probe's mean: the one definition every approximation is scored by."""
     probe = probe_irradiance.irradiance
     mean = probe.mean()
-    error = (lights - probe) / mean if mean > 0.0 else lights - probe  # a black probe has black lights
+    error = (irradiance - probe) / mean if mean > 0.0 else irradiance - probe  # a black probe has black lights
     return {"rms": float(np.sqrt(np.mean(error * error))), "max": float(np.abs(error).max())}
 
 

@@ -111,7 +111,7 @@ def region_lights(radiance, regions, lookup_matrix=None, strength_scale=1.0, irr
     ProbeError where ``strength_scale`` takes the lights' rgb beyond what doubles hold."""
     height, width = radiance.shape[:2]
     moments = region_moments(radiance, regions, irradiance_cells)
-    scaled_rgb = _scaled_rgb(moments, strength_scale)
+    scaled_rgb = scaled_light_rgb([moment.rgb for moment in moments], strength_scale)
     to_world = np.linalg.inv(lookup_matrix) if lookup_matrix is not None else np.eye(3)
     solid_angle_rows = np.concatenate([[0.0], np.cumsum(row_solid_angles(height, width))])
     lights = []
@@ -125,29 +125,33 @@ def region_lights(radiance, regions, lookup_matrix=None, strength_scale=1.0, irr
             centroid = ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
             image_direction = pixel_direction(*centroid, width, height)
             spread = 0.0
-        direction = to_world @ image_direction
-        direction /= np.linalg.norm(direction)
-        strength = float(luminance(rgb))
-        color = rgb / strength if strength > 0.0 else np.ones(3)
         solid_angle = float((solid_angle_rows[y1] - solid_angle_rows[y0]) * (x1 - x0))
-        lights.append(Light(
-            direction=_floats(direction), rgb=_floats(rgb), strength=strength, color=_floats(color),
-            solid_angle=solid_angle, angle=float(cone_angle(solid_angle)),
-            region=(int(x0), int(y0), int(x1), int(y1)), centroid_px=_floats(centroid), spread_angle=spread))
+        lights.append(make_light(to_world @ image_direction, rgb, solid_angle, (x0, y0, x1, y1), centroid, spread))
     return lights
 
 
-def _scaled_rgb(moments, strength_scale):
-    """Each region's rgb times ``strength_scale``; ProbeError (one line) where a light's rgb, or their
-    total, would overflow to infinity, or a lit region's fall below the smallest normal double,
-    where it keeps only a few digits (or none)."""
+def make_light(world_direction, rgb, solid_angle, region, centroid, spread_angle):
+    """The Light of (scaled) ``rgb`` shining from ``world_direction`` (normalised here), standing for
+    the pixels of ``region`` (``solid_angle`` steradians) whose energy centroid is ``centroid``."""
+    direction = world_direction / np.linalg.norm(world_direction)
+    strength = float(luminance(rgb))
+    color = rgb / strength if strength > 0.0 else np.ones(3)
+    return Light(direction=_floats(direction), rgb=_floats(rgb), strength=strength, color=_floats(color),
+                 solid_angle=solid_angle, angle=float(cone_angle(solid_angle)), region=tuple(int(v) for v in region),
+                 centroid_px=_floats(centroid), spread_angle=float(spread_angle))
+
+
+def scaled_light_rgb(rgbs, strength_scale):
+    """Each light's rgb (float64 arrays) times ``strength_scale``; ProbeError (one line) where a light's
+    rgb, or their total, would overflow to infinity, or a lit one's fall below the smallest normal
+    double, where it keeps only a few digits (or none)."""
     with np.errstate(over="ignore", under="ignore"):
-        scaled = [strength_scale * moment.rgb for moment in moments]
+        scaled = [strength_scale * rgb for rgb in rgbs]
         total = np.sum(scaled, axis=0)
     if not (np.all(np.isfinite(scaled)) and np.all(np.isfinite(total))):
         raise ProbeError(f"strength {float(strength_scale)!r} makes the lights' irradiance overflow to infinity; "
                          "use a smaller strength")
-    if any(moment.rgb.max() > 0.0 and rgb.max() < SMALLEST_NORMAL for moment, rgb in zip(moments, scaled)):
+    if any(rgb.max() > 0.0 and scaled_rgb.max() < SMALLEST_NORMAL for rgb, scaled_rgb in zip(rgbs, scaled)):
         raise ProbeError(f"strength {float(strength_scale)!r} makes the lights' irradiance underflow below "
                          f"{SMALLEST_NORMAL:.3g}, where numbers lose their digits; use a larger strength")
     return scaled

@@ -11,7 +11,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .extract import extract_lights
+from .extract import METHODS, extract_lights
 from .horizon import horizon_is_a_row
 from .irradiance import CoarseCells, ProbeIrradiance, cached_probe_irradiance, irradiance_error
 from .light_formats import DEFAULT_FORMAT, require_readable
@@ -27,7 +27,7 @@ from .world_mix import MapSource, WorldMap, mix_world_maps
 @dataclass
 class WorldLights:
     """The lights of a world map, their irradiance error, and whether the horizon split asked for was
-    made (it needs a lookup that keeps the up axis, and two lights)."""
+    made (it needs a lookup that keeps the up axis, two lights and a cut, not a fitted, method)."""
     world_map: WorldMap
     light_set: LightSet
     irradiance_error: dict
@@ -41,7 +41,7 @@ def world_lights(sources, count, method, horizon_split=False, constant_rgb=(0.0,
     rotation the light list records (by default the one the map's lookup holds); ``irradiance_key``
     names the map's pixels for the irradiance cache (none: measured afresh)."""
     world = mix_world_maps(sources, constant_rgb)
-    split = horizon_split and count > 1 and horizon_is_a_row(world.lookup_matrix)
+    split = horizon_split and count > 1 and not METHODS[method].fitted and horizon_is_a_row(world.lookup_matrix)
     if rotation_euler_deg is None:
         rotation_euler_deg = rotation_euler_degrees(world.lookup_matrix)
     cells = CoarseCells(*world.radiance.shape[:2])  # filled in extract_lights' own sweep over the image
@@ -101,6 +101,8 @@ def probe_file_lights(probe_paths, weights, options, recorded=None):
     warning = None
     if options.horizon_split and not made.horizon_split:
         warning = ("one light cannot be split at the horizon" if options.count == 1 else
+                   f"the {options.method} method places its lights freely: no horizon split"
+                   if METHODS[options.method].fitted else
                    "--rotation tilts the world's up axis, so its horizon is no row of the image: no horizon split")
     radiance = made.world_map.radiance
     largest = next(k for k, source in enumerate(sources) if source.radiance.shape[:2] == radiance.shape[:2])

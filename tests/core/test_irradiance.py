@@ -5,6 +5,7 @@ from hypothesis import strategies as st
 
 from addon.core.color import luminance
 from addon.core.extract import METHODS, extract_lights
+from addon.core.fit_lights import MAX_FIT_LIGHTS
 from addon.core.lights import Light, LightSet
 from addon.core.irradiance import (
     CoarseCells, ProbeIrradiance, cached_probe_irradiance, coarse_direction_sums, fibonacci_normals, irradiance_error)
@@ -74,11 +75,13 @@ def test_uniform_probe_has_irradiance_pi_and_many_lights_reproduce_it():
     # none of them, err = -1 there (the Fibonacci normal nearest a pole leans 2.6 degrees off it:
     # measured 0.9455). 64 lights, measured: rms 0.0074, max 0.020 (median cut), 0.0103 and 0.034
     # (variance); the bounds are 1.3 times the larger.
+    # The fit's 4 lights are no lunes' suns (test_fit_lights has their own bound).
     for method in METHODS:
         error = irradiance_error(probe, extract_lights(radiance, 64, method=method))
         assert error["rms"] < 0.0134 and error["max"] < 0.044
-        coarse = irradiance_error(probe, extract_lights(radiance, 4, method=method))
-        assert coarse["max"] == pytest.approx(0.9455, abs=2e-3) and coarse["rms"] > 20 * error["rms"]
+        if not METHODS[method].fitted:
+            coarse = irradiance_error(probe, extract_lights(radiance, 4, method=method))
+            assert coarse["max"] == pytest.approx(0.9455, abs=2e-3) and coarse["rms"] > 20 * error["rms"]
 
 
 def hand_made_lights(width, height, *suns):
@@ -223,7 +226,8 @@ def test_error_shrinks_as_lights_are_added_and_stays_in_bounds(shared_probe, nam
     radiance = prepare_radiance(read_probe_pixels(shared_probe(name)))
     probe = ProbeIrradiance(radiance)
     for method in METHODS:
-        errors = [irradiance_error(probe, extract_lights(radiance, count, method=method)) for count in (4, 16, 64, 256)]
+        counts = [count for count in (4, 16, 64, 256) if not METHODS[method].fitted or count <= MAX_FIT_LIGHTS]
+        errors = [irradiance_error(probe, extract_lights(radiance, count, method=method)) for count in counts]
         rms = [error["rms"] for error in errors]
         assert rms == sorted(rms, reverse=True), (method, rms)
         assert rms[-1] < 0.1 * rms[0]

@@ -5,6 +5,7 @@ import time
 import bpy
 
 from ...core.color import luminance
+from ...core.extract import METHODS
 from ...core.light_formats import require_blender_suns_hold
 from ...core.light_list import light_list_document
 from ...core.pipeline import world_lights
@@ -24,7 +25,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
     """Replace the world's lighting by sun lamps placed with Debevec's median cut of its HDRI.
 
     Properties: count (number of lamps, 1 to the image's pixel count), method ('median-cut'
-    or 'variance', the region split), horizon_split (cut at the world's horizon first), shadow_softness
+    or 'variance', the region split, or 'fit', lights fitted to the irradiance), horizon_split (cut at the world's horizon first), shadow_softness
     ('hard': angle 0; 'region': each region's angular diameter; 'spread': the cone its light is
     spread over; both times angle_scale),
     hide_world_lighting (world stays visible to the camera only), keep_glossy (the world also
@@ -114,9 +115,10 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
     def report_outcome(self, probe, made, followed, budget, seconds):
         """The warnings this constellation deserves, then what was made."""
         if self.horizon_split and not made.horizon_split:
-            self.report({"WARNING"}, "No horizon split: " + ("one lamp cannot be split" if self.count == 1 else
-                                                               "the world's Mapping tilts its up axis, so the horizon "
-                                                               "is no row of the HDRI"))
+            self.report({"WARNING"}, "No horizon split: " + (
+                "one lamp cannot be split" if self.count == 1 else
+                f"the {METHODS[self.method].label} method places its lamps freely" if METHODS[self.method].fitted else
+                "the world's Mapping tilts its up axis, so the horizon is no row of the HDRI"))
         if followed is None:
             self.report({"WARNING"}, "These lamps do not follow later changes of the world (a rig follows one HDRI, "
                                      "and this world mixes several HDRIs or colours): run Create Lights again after "
