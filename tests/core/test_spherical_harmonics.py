@@ -71,8 +71,9 @@ def test_the_sh9_error_is_scored_exactly_as_the_lights_are():
     error = (sh - probe) / probe.mean()
     got = sh9_irradiance_error(ProbeIrradiance(radiance), sh9_coefficients(radiance))
     assert np.sqrt(np.mean(error ** 2)) > 0.03
-    assert got["rms"] == pytest.approx(np.sqrt(np.mean(error ** 2)), rel=1e-5)
-    assert got["max"] == pytest.approx(np.abs(error).max(), rel=1e-5)
+    # the printed constants' 1e-6 of the irradiance is 1e-5 of a difference 10 times smaller
+    assert got["rms"] == pytest.approx(np.sqrt(np.mean(error ** 2)), rel=1e-4)
+    assert got["max"] == pytest.approx(np.abs(error).max(), rel=1e-4)
 
 
 @settings(max_examples=20)
