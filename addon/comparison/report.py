@@ -26,6 +26,7 @@ TEMPLATES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "report.htm
 FRAGMENT = re.compile(r"^<!-- fragment: ([a-z_]+) -->\n", re.MULTILINE)
 WORLD_COLORS = {"CYCLES": "#1f77b4", "EEVEE": "#17becf"}
 LAMP_COLORS = ("#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#7f7f7f", "#aec7e8")
+SH9_COLOR = "#000000"  # the SH9 baseline's level line in the irradiance plot
 NO_VALUE = "–"  # an en dash: a table cell with nothing to show, or the reference's N
 
 
@@ -101,8 +102,8 @@ def probe_section(probe, entries, colors):
                   f"{name}: error against render time"),
              plot(time_series(entries, colors), "N (samples per pixel or lamps)", "render time (s)",
                   f"{name}: time per frame against N", x_ticks_at_data=True),
-             plot(irradiance_series(entries, colors), "N (lamps)", "irradiance error",
-                  f"{name}: irradiance error against N", x_ticks_at_data=True)]
+             plot(irradiance_series(entries, colors, probe.get("sh9_irradiance_error")), "N (lamps)",
+                  "irradiance error", f"{name}: irradiance error against N", x_ticks_at_data=True)]
     return render(
         "probe_section", label=probe["label"], name=name, path=probe["path"],
         size=render("probe_size", width=probe["width"], height=probe["height"]) if "width" in probe else "",
@@ -202,9 +203,10 @@ def time_series(entries, colors):
     return series
 
 
-def irradiance_series(entries, colors):
+def irradiance_series(entries, colors, sh9=None):
     """Irradiance error RMS (solid) and max (dashed) against N, one pair per way of placing the lamps
-    (its shadow rows share the lamps, so their irradiance too), coloured as the split's first row."""
+    (its shadow rows share the lamps, so their irradiance too), coloured as the split's first row;
+    and ``sh9``, the probe's SH9 irradiance error where measured, as a level line across the lamps' Ns."""
     series = []
     lamp_entries = [e for e in entries if e["method"] == "lamps"]
     for key in sorted({regions_key(e) for e in lamp_entries}, key=regions_order):
@@ -218,6 +220,10 @@ def irradiance_series(entries, colors):
             points = [(n, by_n[n][metric]) for n in sorted(by_n)]
             if points:
                 series.append((name + suffix, colors[rows[0]], dashed, points))
+    counts = sorted({e["count"] for e in lamp_entries if e["irradiance_error"] is not None})
+    if sh9 is not None and counts:
+        level = sh9["rms"]
+        series.append(("SH9 RMS (9 coefficients)", SH9_COLOR, False, [(counts[0], level), (counts[-1], level)]))
     return series
 
 

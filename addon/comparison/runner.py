@@ -16,11 +16,13 @@ import bpy
 import numpy as np
 
 from ..blender import scene_render
+from ..core.irradiance import ProbeIrradiance
 from ..core.light_list import light_set_from_document, read_light_list
 from ..core.overlay import overlay_png_pixels
 from ..core.png import write_png
 from ..core.probe import ProbeError, prepare_radiance
 from ..core.probe_file import file_sha256
+from ..core.spherical_harmonics import sh9_coefficients, sh9_irradiance_error
 from ..ledger import Ledger, LedgerError
 from . import imaging, report
 from .distributed import render_on_cluster
@@ -289,7 +291,8 @@ def measure(entry, image, reference, exposure, out):
 
 def draw_overlays(summary, lamp_entries, documents, out, stream):
     """The probe's regions and lamps, one PNG per way of placing them and N, into ``summary``'s overlays:
-    {"median-cut" or "median-cut+horizon": {count: png}}."""
+    {"median-cut" or "median-cut+horizon": {count: png}}; with the probe read, its size, sha256 and the
+    irradiance error of its nine spherical-harmonic coefficients, the real-time baseline."""
     probe = summary["path"]
     try:
         radiance = prepare_radiance(scene_render.read_image_file(probe), name=probe)
@@ -297,7 +300,8 @@ def draw_overlays(summary, lamp_entries, documents, out, stream):
         summary["overlay_error"] = str(error)
         print(f"no region overlays for {probe}: {error}", file=stream)
         return
-    summary.update(width=radiance.shape[1], height=radiance.shape[0], sha256=file_sha256(probe))
+    summary.update(width=radiance.shape[1], height=radiance.shape[0], sha256=file_sha256(probe),
+                   sh9_irradiance_error=sh9_irradiance_error(ProbeIrradiance(radiance), sh9_coefficients(radiance)))
     for entry in lamp_entries:
         regions = regions_key(entry)
         overlays = summary["overlays"].setdefault(regions, {})

@@ -76,6 +76,9 @@ def test_the_irradiance_plot_has_one_rms_and_one_max_line_per_way_of_placing_the
     assert [(name, dashed, points) for name, _, dashed, points in series] == [
         ("median-cut RMS", False, [(4, 0.3), (16, 0.1)]), ("median-cut max", True, [(4, 0.6), (16, 0.2)]),
         ("median-cut, horizon RMS", False, [(16, 0.02)]), ("median-cut, horizon max", True, [(16, 0.04)])]
+    with_sh9 = irradiance_series(entries, row_colors(entries), {"rms": 0.042, "max": 0.1})
+    assert with_sh9[:-1] == series
+    assert with_sh9[-1][0] == "SH9 RMS (9 coefficients)" and with_sh9[-1][3] == [(4, 0.042), (16, 0.042)]
 
 
 def measured(variant, rel_mse, label="sky"):

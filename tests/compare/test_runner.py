@@ -16,6 +16,7 @@ from addon.core.irradiance import ProbeIrradiance, irradiance_error
 from addon.core.probe import prepare_radiance
 from addon.core.probe_file import read_probe_pixels
 from addon.core.light_list import light_set_from_document
+from addon.core.spherical_harmonics import sh9_coefficients, sh9_irradiance_error
 from addon.comparison.model import Variant, new_entry, output_stem, probe_labels, probe_names
 from tests.exr_files import write_exr
 
@@ -172,6 +173,9 @@ def test_every_probe_has_one_exposure_and_its_region_overlays(first_run, small_p
     for probe in document["probes"]:
         assert probe["exposure"] > 0
         assert sorted(probe["overlays"]) == SPLITS
+        radiance = prepare_radiance(read_probe_pixels(probe["path"]))  # the SH9 baseline of the probe's own pixels
+        assert probe["sh9_irradiance_error"] == pytest.approx(
+            sh9_irradiance_error(ProbeIrradiance(radiance), sh9_coefficients(radiance)), rel=1e-12)
         for overlays in probe["overlays"].values():
             assert sorted(overlays) == ["16", "4"]
             assert all(os.path.isfile(os.path.join(out, path)) for path in overlays.values())
