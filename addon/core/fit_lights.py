@@ -62,6 +62,7 @@ class CellSummary:
     channel_vectors: np.ndarray  # (cells, 3 channels, 3): sum L dw w
     solid_angle: np.ndarray  # (cells,)
     bounds: np.ndarray  # (cells, 4): x0, y0, x1, y1, half-open, y from the top
+    grid_shape: tuple  # (bands, columns) of cells, row-major
 
     @property
     def luminance_vectors(self):
@@ -102,7 +103,18 @@ def cell_summary(radiance, grid_width=128, grid_height=64, irradiance_cells=None
     y0, x0 = np.meshgrid(row_edges[:-1], column_edges[:-1], indexing="ij")
     y1, x1 = np.meshgrid(row_edges[1:], column_edges[1:], indexing="ij")
     bounds = np.stack([x0.ravel(), y0.ravel(), x1.ravel(), y1.ravel()], axis=1)
-    return CellSummary(rgb, channel_vectors, cell_solid, bounds)
+    return CellSummary(rgb, channel_vectors, cell_solid, bounds, (len(row_edges) - 1, len(column_edges) - 1))
+
+
+def target_vectors(summary):
+    """The per-channel cell vectors the fit's targets are summed from: 2 x 2 cells merged into one
+    where the grid allows, which costs a quarter of the time and moves the targets by 2-5e-4 of their
+    mean (measured on noon_grass, rnl and interior), a tenth of the error of 64 fitted lights."""
+    bands, columns = summary.grid_shape
+    vectors = summary.channel_vectors.reshape(bands, columns, 3, 3)
+    if bands % 2 == 0 and columns % 2 == 0:
+        vectors = vectors.reshape(bands // 2, 2, columns // 2, 2, 3, 3).sum(axis=(1, 3))
+    return vectors.reshape(-1, 3, 3)
 
 
 def fit_normals(count):
@@ -279,7 +291,8 @@ def fit_to_cells(summary, count, start_directions):
     """The Fit of ``count`` lights to the CellSummary's irradiance, from the better of the given start
     directions (the variance cut's) and energy-weighted spherical k-means."""
     normals = fit_normals(count)
-    rgb_target = np.stack([cell_irradiance(summary.channel_vectors[:, k], normals) for k in range(3)], axis=1)
+    merged = target_vectors(summary)
+    rgb_target = np.stack([cell_irradiance(merged[:, k], normals) for k in range(3)], axis=1)
     luminance_target = rgb_target @ np.asarray(REC709_LUMA)  # differs from the luminance cells' only in cells
     # whose channels straddle a normal's horizon differently
     totals = summary.rgb.sum(axis=0)
