@@ -87,6 +87,22 @@ def test_variance_method_is_recorded_and_usually_closer(tmp_path, shared_probe):
     assert errors["variance"] < errors["median-cut"] < 0.03
 
 
+def test_fit_method_is_recorded_keeps_the_total_and_says_it_makes_no_horizon_split(tmp_path, probe):
+    output = tmp_path / "fit.gltf"
+    result = run_cli("extract", probe, "-n", 4, "-o", tmp_path / "fit.json", "--method", "fit", "--horizon-split")
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.strip() == "warning: the fit method places its lights freely: no horizon split"
+    document = json.loads((tmp_path / "fit.json").read_text())
+    assert document["method"] == "fit" and document["count"] == 4 and document["horizon_split"] is False
+    pixels = oracles.pixel_solid_angles(32, 64)[..., None] * read_probe_pixels(probe).astype(np.float64)
+    np.testing.assert_allclose(document["total_rgb"], pixels.sum(axis=(0, 1)), rtol=1e-9)
+    assert all(min(light["rgb"]) >= 0.0 for light in document["lights"])
+    assert run_cli("extract", probe, "-n", 4, "-o", output, "--method", "fit").returncode == 0
+    too_many = run_cli("extract", probe, "-n", 65, "-o", output, "--method", "fit")
+    assert too_many.returncode != 0 and too_many.stderr.strip() == (
+        "error: the fit method places at most 64 lights, got 65; use the variance cut for more")
+
+
 def test_bundled_default_probe_runs():
     pytest.importorskip("bpy")
     result = run_cli("extract", "bundled:forest", "-n", 4, "-o", os.devnull)
