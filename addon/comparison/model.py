@@ -77,10 +77,15 @@ def plan(options):
             variants += [Variant(probe, engine, "world", None, samples) for samples in world_samples]
             variants += [Variant(probe, engine, "lamps", count, options.samples, split, horizon, softness, scale,
                                  reflections)
-                         for split in options.lamp_methods for horizon in options.horizon_split
+                         for split in options.lamp_methods for horizon in horizon_splits(options, split)
                          for softness, scale in lamp_shadows(options) for reflections in options.reflections
                          for count in options.counts]
     return variants
+
+
+def horizon_splits(options, split):
+    """The --horizon-split values a lamp method renders: a fitted method makes no horizon split, so only "no"."""
+    return [False] if METHODS[split].fitted else options.horizon_split
 
 
 def lamp_shadows(options):

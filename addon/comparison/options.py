@@ -13,6 +13,8 @@ import tempfile
 from ..arguments import OneLineParser, angle_scale, choice_of, percent, positive_int
 from ..blender.scene_render import RenderFailure, check_world, open_scene, read_image_file
 from ..cluster import add_cluster_options, cluster_option_problem
+from ..core.extract import METHODS
+from ..core.fit_lights import MAX_FIT_LIGHTS
 from ..core.probe import ProbeError, prepare_radiance
 from .model import (DEFAULT_ANGLE_SCALE, DEFAULT_HORIZON_SPLIT, DEFAULT_SHADOWS, DIFFUSE_ALBEDO, ENGINES,
                     HORIZON_SPLITS, LAMP_METHODS, MATERIALS, REFLECTIONS, SHADOWS)
@@ -182,6 +184,10 @@ def check_options(options, default_probe_folder, default_scene):
         raise OptionError(f"--rotation: {' '.join(f'{a:g}' for a in options.rotation)} is not three finite angles")
     options.counts = sorted(set(options.counts))
     options.lamp_methods = [m for m in LAMP_METHODS if m in options.lamp_methods]
+    fitted = [m for m in options.lamp_methods if METHODS[m].fitted]
+    if fitted and options.counts[-1] > MAX_FIT_LIGHTS:
+        raise OptionError(f"--lamp-methods {fitted[0]} places at most {MAX_FIT_LIGHTS} lamps: leave "
+                          f"{' '.join(str(n) for n in options.counts if n > MAX_FIT_LIGHTS)} out of --counts")
     options.shadow_softness = [s for s in SHADOWS if s in options.shadow_softness]
     if options.angle_scales is None:
         options.angle_scales = [DEFAULT_ANGLE_SCALE]

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from addon.comparison.model import lamp_shadows
+from addon.comparison.model import lamp_shadows, plan
 from addon.comparison.options import DEFAULT_PROBES, parse_options, script_arguments
 
 from tests.exr_files import write_exr
@@ -43,6 +43,14 @@ def test_good_options_are_normalised(probe, tmp_path):
     assert defaults.engines == ["EEVEE"] and defaults.reflections == ["world"] and defaults.horizon_split == [False]
 
 
+def test_fit_lamps_are_planned_without_a_horizon_split(probe, tmp_path):
+    options = parse_options(["--hdri", probe, "--out", str(tmp_path), "--counts", "4", "8", "--lamp-methods", "fit",
+                             "variance", "--horizon-split", "yes", "no"])
+    lamps = {(v.split, v.horizon_split, v.count) for v in plan(options) if v.method == "lamps"}
+    assert lamps == {("variance", True, 4), ("variance", False, 4), ("variance", True, 8), ("variance", False, 8),
+                     ("fit", False, 4), ("fit", False, 8)}
+
+
 def test_shadow_variants_are_hard_and_region_at_each_scale_widest_first(probe, tmp_path):
     options = parse_options(["--hdri", probe, "--out", str(tmp_path), "--shadow-softness", "spread", "region",
                              "HARD", "--angle-scales", "0.5", "1", "0.50", "2"])
@@ -73,6 +81,7 @@ def test_default_probes_are_blenders_bundled_ones(tmp_path):
     (["--rotation", "nan", "0", "0"], "--rotation: nan 0 0 is not three finite angles"),
     (["--rotation", "0", "inf", "0"], "--rotation: 0 inf 0 is not three finite angles"),
     (["--lamp-methods", "k-means"], "invalid choice: 'k-means'"),
+    (["--lamp-methods", "variance", "fit"], "--lamp-methods fit places at most 64 lamps: leave 256 out of --counts"),
     (["--shadow-softness", "soft"], "unknown shadow rule 'soft' (supported: hard, region, spread)"),
     (["--shadow-softness", "REGION", "--angle-scales", "1", "-0.5"],
      "-0.5 is not a positive number (for angle 0 use hard shadows)"),
