@@ -52,7 +52,6 @@ FIT_STEPS = 80
 RESEED_ROUNDS = 3
 FULL_STEP_LIGHTS = 16
 STEP_GAIN = 1e-5  # the steps stop when one gains less than this share of the cost
-CONSTRAINT_WEIGHT = 1e3  # the total's row in the energies' least squares, against rows of size about 1
 
 
 @dataclass
@@ -132,47 +131,53 @@ def cell_irradiance(vectors, normals):
     return total
 
 
-def nonnegative_least_squares(gram, rhs, tolerance):
-    """argmin 1/2 x'Gx - h'x over x >= 0 (Lawson & Hanson's active set, on the normal equations)."""
+def least_squares_on_simplex(gram, rhs, total):
+    """argmin 1/2 x'Gx - h'x over x >= 0 with sum x = ``total`` > 0: a primal active-set method (as
+    Lawson & Hanson's, with the sum as an equality kept in every step's KKT system), from the best
+    single variable. Each step solves the free variables' equality-constrained least squares; a
+    variable leaves where the step would make it negative, and the one whose multiplier most wants
+    to grow joins when the free ones are optimal."""
     size = len(rhs)
+    first = int(np.argmin(0.5 * total * total * np.diag(gram) - total * rhs))
     x = np.zeros(size)
-    passive = np.zeros(size, bool)
-    for _ in range(3 * size):
-        gradient = rhs - gram @ x
-        free = np.where(passive, -np.inf, gradient)
-        best = int(np.argmax(free))
-        if free[best] <= tolerance:
-            break
-        passive[best] = True
-        for _ in range(3 * size):
-            index = np.flatnonzero(passive)
-            trial = np.zeros(size)
-            trial[index] = np.linalg.lstsq(gram[np.ix_(index, index)], rhs[index], rcond=None)[0]
-            if np.all(trial[index] > 0.0):
+    x[first] = total
+    free = np.zeros(size, bool)
+    free[first] = True
+    tolerance = 1e-12 * (np.abs(rhs).max() + np.abs(gram).max() * total)
+    for _ in range(4 * size + 4):
+        index = np.flatnonzero(free)
+        kkt = np.zeros((len(index) + 1, len(index) + 1))
+        kkt[:-1, :-1] = gram[np.ix_(index, index)]
+        kkt[:-1, -1] = kkt[-1, :-1] = 1.0
+        solution = np.linalg.lstsq(kkt, np.append(rhs[index], total), rcond=None)[0]
+        trial, multiplier = np.zeros(size), solution[-1]
+        trial[index] = solution[:-1]
+        if np.all(trial[index] > 0.0):
+            x = trial
+            growth = rhs - gram @ x - multiplier  # how much each variable at 0 would lower the cost
+            growth[free] = -np.inf
+            joining = int(np.argmax(growth))
+            if growth[joining] <= tolerance:
                 break
-            falling = index[trial[index] <= 0.0]
-            gap = x[falling] - trial[falling]  # >= 0, as x >= 0 >= trial there
-            step = np.min(np.divide(x[falling], gap, out=np.zeros(len(gap)), where=gap > 0.0))
-            x = x + step * (trial - x)
-            passive &= x > 0.0
-            x[~passive] = 0.0
-        else:
-            break
-        x = np.where(passive, trial, 0.0)
+            free[joining] = True
+            continue
+        falling = index[trial[index] <= 0.0]
+        ratios = x[falling] / (x[falling] - trial[falling])  # x > 0 >= trial there
+        step = int(np.argmin(ratios))
+        x = x + ratios[step] * (trial - x)
+        x[falling[step]] = 0.0  # the one that reaches 0 first leaves, exactly
+        free &= x > 0.0
+        x[~free] = 0.0
     return x
 
 
 def energies_under_total(lobes, target, total):
     """Non-negative energies of the (normals x lights) cosine ``lobes`` nearest ``target`` whose sum is
-    exactly ``total``: least squares with the total as a heavily weighted row, then scaled onto it."""
+    exactly ``total`` (scaled onto it at the end, a change of a few ulps)."""
     if total <= 0.0:
         return np.zeros(lobes.shape[1])
-    scale = total / lobes.shape[1]
-    weight = CONSTRAINT_WEIGHT * np.sqrt(len(lobes))
-    rows = np.vstack([lobes, np.full((1, lobes.shape[1]), weight)])
-    values = np.append(target / scale, weight * lobes.shape[1])
-    gram, rhs = rows.T @ rows, rows.T @ values
-    energies = nonnegative_least_squares(gram, rhs, 1e-12 * np.abs(rhs).max())
+    scale = total / lobes.shape[1]  # energies of about 1
+    energies = least_squares_on_simplex(lobes.T @ lobes, lobes.T @ (target / scale), lobes.shape[1])
     return energies * (total / energies.sum())
 
 

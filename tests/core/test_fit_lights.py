@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from addon.core.extract import extract_lights
-from addon.core.fit_lights import MAX_FIT_LIGHTS, energies_under_total, nonnegative_least_squares
+from addon.core.fit_lights import MAX_FIT_LIGHTS, energies_under_total, least_squares_on_simplex
 from addon.core.irradiance import ProbeIrradiance, fibonacci_normals, irradiance_error
 from addon.core.probe import ProbeError
 
@@ -134,18 +134,14 @@ def test_the_fit_refuses_what_it_cannot_do():
         extract_lights(radiance, 4, method="fit", horizon_split=True)
 
 
-def brute_force_nnls(matrix, target, total=None):
-    """min |A x - b| over x >= 0 (and sum x = total where given), by trying every set of free variables."""
-    best = np.zeros(matrix.shape[1])
-    best_cost = np.inf if total else np.sum(target ** 2)  # x = 0, where no total rules it out
+def brute_force_nnls(matrix, target, total):
+    """min |A x - b| over x >= 0 with sum x = total, by trying every set of free variables."""
+    best, best_cost = np.zeros(matrix.shape[1]), np.inf
     for size in range(1, matrix.shape[1] + 1):
         for free in itertools.combinations(range(matrix.shape[1]), size):
             columns = matrix[:, free]
-            if total is None:
-                values = np.linalg.lstsq(columns, target, rcond=None)[0]
-            else:  # the equality by its Lagrange multiplier
-                kkt = np.block([[columns.T @ columns, np.ones((size, 1))], [np.ones((1, size)), np.zeros((1, 1))]])
-                values = np.linalg.lstsq(kkt, np.append(columns.T @ target, total), rcond=None)[0][:size]
+            kkt = np.block([[columns.T @ columns, np.ones((size, 1))], [np.ones((1, size)), np.zeros((1, 1))]])
+            values = np.linalg.lstsq(kkt, np.append(columns.T @ target, total), rcond=None)[0][:size]  # Lagrange
             if np.all(values >= -1e-12):
                 x = np.zeros(matrix.shape[1])
                 x[list(free)] = values
@@ -156,15 +152,15 @@ def brute_force_nnls(matrix, target, total=None):
 
 
 @settings(max_examples=60)
-@given(st.integers(0, 2 ** 32 - 1), st.integers(1, 5), st.integers(6, 20))
-def test_nonnegative_least_squares_finds_the_best_active_set(seed, size, rows):
+@given(st.integers(0, 2 ** 32 - 1), st.integers(1, 5), st.integers(6, 20), st.floats(0.01, 100.0))
+def test_least_squares_on_the_simplex_finds_the_best_active_set(seed, size, rows, total):
     rng = np.random.default_rng(seed)
-    matrix, target = rng.normal(size=(rows, size)), rng.normal(size=rows)
-    x = nonnegative_least_squares(matrix.T @ matrix, matrix.T @ target, 1e-12)
-    expected, cost = brute_force_nnls(matrix, target)
-    assert np.all(x >= 0.0)
-    assert np.sum((matrix @ x - target) ** 2) == pytest.approx(cost, rel=1e-7, abs=1e-12)
-    np.testing.assert_allclose(x, expected, atol=1e-6)
+    matrix, target = rng.normal(size=(rows, size)), rng.normal(size=rows) * total
+    x = least_squares_on_simplex(matrix.T @ matrix, matrix.T @ target, total)
+    expected, cost = brute_force_nnls(matrix, target, total)
+    assert np.all(x >= 0.0) and x.sum() == pytest.approx(total, rel=1e-9)
+    assert np.sum((matrix @ x - target) ** 2) == pytest.approx(cost, rel=1e-7, abs=1e-12 * total ** 2)
+    np.testing.assert_allclose(x, expected, atol=1e-6 * total)
 
 
 @settings(max_examples=60)
@@ -178,4 +174,4 @@ def test_energies_under_a_total_are_the_best_non_negative_ones_with_that_sum(see
     assert np.all(energies >= 0.0)
     assert energies.sum() == pytest.approx(total, rel=1e-12)
     _, cost = brute_force_nnls(lobes, target, total)
-    assert np.sum((lobes @ energies - target) ** 2) == pytest.approx(cost, rel=1e-5, abs=1e-12 * total ** 2)
+    assert np.sum((lobes @ energies - target) ** 2) == pytest.approx(cost, rel=1e-9, abs=1e-12 * total ** 2)
