@@ -177,7 +177,8 @@ def energies_under_total(lobes, target, total):
     if total <= 0.0:
         return np.zeros(lobes.shape[1])
     scale = total / lobes.shape[1]  # energies of about 1
-    energies = least_squares_on_simplex(lobes.T @ lobes, lobes.T @ (target / scale), lobes.shape[1])
+    gram = np.einsum("ma,mb->ab", lobes, lobes)  # not BLAS, as in _step_solver
+    energies = least_squares_on_simplex(gram, lobes.T @ (target / scale), lobes.shape[1])
     return energies * (total / energies.sum())
 
 
@@ -202,7 +203,8 @@ def _step_solver(jacobian, residual, count):
     on the whole normal matrix up to FULL_STEP_LIGHTS lights, else on each light's own 3 x 3 block
     (the lights' coupling left out), which keeps many lights' steps as cheap as a few lights'."""
     if count <= FULL_STEP_LIGHTS:
-        normal_matrix = jacobian.T @ jacobian
+        # einsum, not BLAS: on a busy machine BLAS's threads spin, and this product took 20 ms instead of 1
+        normal_matrix = np.einsum("ma,mb->ab", jacobian, jacobian)
         gradient = jacobian.T @ residual
         diagonal = np.diag(normal_matrix) + 1e-12 * np.trace(normal_matrix) / len(normal_matrix)
         return lambda damping: -np.linalg.solve(normal_matrix + damping * np.diag(diagonal), gradient)
