@@ -105,13 +105,15 @@ def cell_summary(radiance, grid_width=128, grid_height=64, irradiance_cells=None
     return CellSummary(rgb, channel_vectors, cell_solid, bounds, (len(row_edges) - 1, len(column_edges) - 1))
 
 
-def target_vectors(summary):
-    """The per-channel cell vectors the fit's targets are summed from: 2 x 2 cells merged into one
-    where the grid allows, which costs a quarter of the time and moves the targets by 2-5e-4 of their
-    mean (measured on noon_grass, rnl and interior), a tenth of the error of 64 fitted lights."""
+def target_vectors(summary, count):
+    """The per-channel cell vectors the fit's targets for ``count`` lights are summed from: up to
+    FULL_STEP_LIGHTS lights, 2 x 2 cells merged into one where the grid allows, which costs a quarter
+    of the time and moves the targets by 2-5e-4 of their mean (measured on noon_grass, rnl and
+    interior), a tenth of the error of 16 fitted lights; beyond, the cells themselves, since 64
+    lights come within that of the probe (studio, turned: 0.07 %)."""
     bands, columns = summary.grid_shape
     vectors = summary.channel_vectors.reshape(bands, columns, 3, 3)
-    if bands % 2 == 0 and columns % 2 == 0:
+    if count <= FULL_STEP_LIGHTS and bands % 2 == 0 and columns % 2 == 0:
         vectors = vectors.reshape(bands // 2, 2, columns // 2, 2, 3, 3).sum(axis=(1, 3))
     return vectors.reshape(-1, 3, 3)
 
@@ -298,7 +300,7 @@ def fit_to_cells(summary, count, start_directions):
     """The Fit of ``count`` lights to the CellSummary's irradiance, from the better of the given start
     directions (the variance cut's) and energy-weighted spherical k-means."""
     normals = fit_normals(count)
-    merged = target_vectors(summary)
+    merged = target_vectors(summary, count)
     rgb_target = np.stack([cell_irradiance(merged[:, k], normals) for k in range(3)], axis=1)
     luminance_target = rgb_target @ np.asarray(REC709_LUMA)  # differs from the luminance cells' only in cells
     # whose channels straddle a normal's horizon differently
