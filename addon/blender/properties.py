@@ -6,6 +6,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
 from ..core.extract import METHODS
+from ..core.fit_lights import MAX_FIT_LIGHTS
 from ..core.lights import SUN_ANGLE_RULES
 
 
@@ -20,7 +21,7 @@ def light_options():
         "count": IntProperty(
             name="Lights", default=64, soft_min=1, soft_max=1024,
             description="Number of sun lamps, from 1 to the world image's pixel count "
-                        "(any integer; powers of two split the image most evenly)"),
+                        f"(any integer; powers of two split the image most evenly; Fit: at most {MAX_FIT_LIGHTS})"),
         "method": EnumProperty(
             name="Method", default="median-cut", items=_enum_items(METHODS),
             description="How the HDRI is split into one region per lamp"),
