@@ -8,7 +8,7 @@ the error is scored on, so the score is not the fitting set.
 
 The probe is summarised on the irradiance error's own coarse grid (at most 128 x 64 cells): per
 cell its rgb energy (sum L dw) and, per channel, sum L dw w, in one float64 sweep that also fills
-the error's CoarseCells. Two starts are fitted and the better kept:
+the error's CoarseCells. Two kinds of start are fitted and the best kept:
 
 - the variance cut's lights (its region centroids and energies), so that with many lights the
   fit is never worse than the variance cut it starts from;
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .color import REC709_LUMA
-from .irradiance import fibonacci_normals
+from .irradiance import GRID_HEIGHT, GRID_WIDTH, fibonacci_normals
 from .lights import make_light, region_moments, scaled_light_rgb
 from .parallel import in_threads
 from .sphere import (column_azimuths, direction_to_pixel, euler_xyz_matrix, mean_cosine_cone_angle, pixel_direction,
@@ -44,7 +44,7 @@ NORMALS_PER_LIGHT = 24  # at least this many fitting normals per light: fewer le
 FIT_NORMAL_TURN = euler_xyz_matrix((31.0, 17.0, 53.0))  # turns the fitting spiral off the scoring one
 CELLS_PER_STEP = 2048
 CHUNK_PIXELS = 1 << 15
-MAX_FIT_LIGHTS = 64  # beyond, the fit gains nothing on the variance cut (measured at 256: worse, and 60 s)
+MAX_FIT_LIGHTS = 64  # for time: 256 lights took 74 s on a 256 x 128 probe (0.015 % against variance's 0.037 %)
 KMEANS_SEED = 2024
 KMEANS_STARTS = 32  # k-means starts times lights: several starts where a fit is cheap, one from 32 lights on
 LLOYD_STEPS = 12
@@ -68,7 +68,7 @@ class CellSummary:
         return np.einsum("ckx,k->cx", self.channel_vectors, np.asarray(REC709_LUMA))
 
 
-def cell_summary(radiance, grid_width=128, grid_height=64, irradiance_cells=None):
+def cell_summary(radiance, grid_width=GRID_WIDTH, grid_height=GRID_HEIGHT, irradiance_cells=None):
     """CellSummary of validated radiance, in one threaded float64 sweep whose luminance rows also go
     to ``irradiance_cells`` (irradiance.CoarseCells) when given."""
     height, width = radiance.shape[:2]
@@ -293,7 +293,6 @@ def kmeans_directions(unit_directions, weights, count, seed=KMEANS_SEED):
 class Fit:
     directions: np.ndarray  # (lights, 3) unit, image frame
     rgb: np.ndarray  # (lights, 3) energies per channel, strength 1
-    start: str  # which start it came from: "variance" or "k-means"
 
 
 def fit_to_cells(summary, count, start_directions):
@@ -307,6 +306,8 @@ def fit_to_cells(summary, count, start_directions):
     totals = summary.rgb.sum(axis=0)
     scale = luminance_target.mean()  # the fit is made on the irradiance relative to its mean
     starts = {"variance": np.asarray(start_directions, np.float64)}
+    if scale <= 0.0:  # a black probe: black lights where the cut put them
+        return Fit(starts["variance"], np.zeros((count, 3)))
     vectors = summary.luminance_vectors
     lengths = np.linalg.norm(vectors, axis=1)
     lit = lengths > 0.0
@@ -320,7 +321,7 @@ def fit_to_cells(summary, count, start_directions):
     directions = fitted[best][0]
     lobes = _lobes(normals, directions)
     rgb = np.stack([energies_under_total(lobes, rgb_target[:, k], float(totals[k])) for k in range(3)], axis=1)
-    return Fit(directions, rgb, best)
+    return Fit(directions, rgb)
 
 
 def fitted_lights(radiance, count, start_regions, lookup_matrix=None, strength_scale=1.0, irradiance_cells=None):

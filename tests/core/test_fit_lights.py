@@ -126,6 +126,13 @@ def test_every_light_records_the_pixels_it_stands_for():
         assert light.spread_angle == pytest.approx(2.0 * np.arccos(2.0 * mean_cosine - 1.0), rel=1e-9)
 
 
+def test_a_black_probe_gets_black_lights():
+    radiance = np.zeros((8, 16, 3), np.float32)
+    light_set = extract_lights(radiance, 3, method="fit")
+    assert len(light_set.lights) == 3 and light_set.total_rgb == (0.0, 0.0, 0.0)
+    assert irradiance_error(ProbeIrradiance(radiance), light_set) == {"rms": 0.0, "max": 0.0}
+
+
 def test_the_fit_refuses_what_it_cannot_do():
     radiance = sky()
     with pytest.raises(ProbeError, match=f"at most {MAX_FIT_LIGHTS} lights, got {MAX_FIT_LIGHTS + 1}"):
