@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .energy import EnergyMap
-from .extract import extract_lights
+from .extract import METHODS, extract_lights
 from .horizon import horizon_is_a_row
 from .irradiance import CoarseCells, ProbeIrradiance, irradiance_error
 from .light_formats import DEFAULT_FORMAT, require_readable
@@ -28,7 +28,7 @@ from .world_mix import MapSource, WorldMap, mix_world_maps
 @dataclass
 class WorldLights:
     """The lights of a world map, their irradiance error, and whether the horizon split asked for was
-    made (it needs a lookup that keeps the up axis, and two lights)."""
+    made (it needs a lookup that keeps the up axis, two lights and a cut, not a fitted, method)."""
     world_map: WorldMap
     light_set: LightSet
     irradiance_error: dict
@@ -70,7 +70,7 @@ def world_lights(world, count, method, horizon_split=False, strength=1.0, rotati
         return world.last_lights[1]
     world_map = world.world_map
     radiance = world_map.radiance
-    split = horizon_split and count > 1 and horizon_is_a_row(world_map.lookup_matrix)
+    split = horizon_split and count > 1 and not METHODS[method].fitted and horizon_is_a_row(world_map.lookup_matrix)
     if rotation_euler_deg is None:
         rotation_euler_deg = rotation_euler_degrees(world_map.lookup_matrix)
     if world.keep and world.energy_map is None:
@@ -136,6 +136,8 @@ def probe_file_lights(probe_paths, weights, options, recorded=None):
     warning = None
     if options.horizon_split and not made.horizon_split:
         warning = ("one light cannot be split at the horizon" if options.count == 1 else
+                   f"the {options.method} method places its lights freely: no horizon split"
+                   if METHODS[options.method].fitted else
                    "--rotation tilts the world's up axis, so its horizon is no row of the image: no horizon split")
     radiance = made.world_map.radiance
     largest = next(k for k, source in enumerate(sources) if source.radiance.shape[:2] == radiance.shape[:2])
