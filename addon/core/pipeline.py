@@ -7,7 +7,7 @@ lights' irradiance error, and describe them as a light-list document.
 
 import os
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -21,6 +21,7 @@ from .mapping import rotation_euler_degrees
 from .probe import prepare_radiance
 from .probe_file import file_sha256, read_probe_pixels
 from .sphere import euler_xyz_matrix
+from .sun_disc import add_point_light
 from .world_mix import MapSource, WorldMap, mix_world_maps
 
 
@@ -35,12 +36,17 @@ class WorldLights:
 
 
 def world_lights(sources, count, method, horizon_split=False, constant_rgb=(0.0, 0.0, 0.0), strength=1.0,
-                 rotation_euler_deg=None, irradiance_key=None):
+                 rotation_euler_deg=None, irradiance_key=None, point_lights=()):
     """Mix ``sources`` (world_mix.MapSource) and a uniform ``constant_rgb`` into one map and cut it into
     ``count`` lights by ``method``. ``strength`` scales the whole world; ``rotation_euler_deg`` is the
     rotation the light list records (by default the one the map's lookup holds); ``irradiance_key``
-    names the map's pixels for the irradiance cache (none: measured afresh)."""
+    names the map's pixels for the irradiance cache (none: measured afresh); ``point_lights``, pairs of
+    a world direction and an irradiance RGB, are added to the map (sun_disc.add_point_light: a sky's
+    sun disc, too small for its pixels)."""
     world = mix_world_maps(sources, constant_rgb)
+    for direction, irradiance_rgb in point_lights:
+        world = replace(world, radiance=add_point_light(world.radiance, world.lookup_matrix @ np.asarray(direction),
+                                                        np.asarray(irradiance_rgb) / world.strength_scale))
     split = horizon_split and count > 1 and horizon_is_a_row(world.lookup_matrix)
     if rotation_euler_deg is None:
         rotation_euler_deg = rotation_euler_degrees(world.lookup_matrix)

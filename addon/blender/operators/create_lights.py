@@ -16,7 +16,8 @@ from ..properties import LIGHT_OPTION_NAMES, light_options
 from ..render_settings import set_constellation_render_settings, uses_light_tree
 from ..rig import build_rig, followable_hdri, release_rotation_offset, remove_rig
 from ..shared_world import check_world_edits, release_world
-from ..world_probe import branches_note, find_world_probe, read_world_image
+from ..world_bake import BakeSettings, bake_steps
+from ..world_probe import NotAnHdriChain, WorldProbe, branches_note, find_world_probe, read_world_image
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
 
@@ -47,6 +48,47 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
     def poll(cls, context):
         return context.scene is not None
 
+    def invoke(self, context, event):
+        """With a window, a world that needs a bake is baked one strip at a time in a modal timer, with
+        progress, and Esc cancels it (nothing changed); then, or at once where none is needed, execute."""
+        world = context.scene.world
+        self._steps = None
+        try:
+            if context.window is not None and _needs_bake(world):
+                self._steps = bake_steps(world, BakeSettings())
+        except ProbeError as error:
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        if self._steps is None:
+            return self.execute(context)
+        self._timer = context.window_manager.event_timer_add(0.01, window=context.window)
+        context.window_manager.progress_begin(0.0, 1.0)
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type == "ESC":
+            self._end_bake(context)
+            self.report({"WARNING"}, "World bake cancelled: nothing was changed")
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"RUNNING_MODAL"}
+        try:
+            context.window_manager.progress_update(next(self._steps))
+            return {"RUNNING_MODAL"}
+        except StopIteration:  # baked and cached: execute finds it there
+            self._end_bake(context)
+        except ProbeError as error:
+            self._end_bake(context)
+            self.report({"ERROR"}, str(error))
+            return {"CANCELLED"}
+        return self.execute(context)
+
+    def _end_bake(self, context):
+        self._steps.close()  # removes whatever a bake under way had made
+        context.window_manager.event_timer_remove(self._timer)
+        context.window_manager.progress_end()
+
     def execute(self, context):
         started = time.perf_counter()
         scene = context.scene
@@ -70,7 +112,10 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         """(WorldProbe, {image: ProbePixels}, pipeline.WorldLights) of the scene's world, with progress shown."""
         progress = _Progress(context)
         try:
-            probe = find_world_probe(context.scene.world)
+            try:
+                probe = find_world_probe(context.scene.world)
+            except NotAnHdriChain:
+                return self.baked_world_lights(context, progress)
             check_world_edits(context.scene, probe, self.hide_world_lighting, self.keep_glossy, followable_hdri(probe))
             progress.update(0.05)
             pixels = {hdri.image: None for hdri in probe.hdris}  # each image read once, however often it is used
@@ -84,6 +129,23 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             return probe, pixels, made
         finally:
             progress.end()
+
+    def baked_world_lights(self, context, progress):
+        """world_lights of a world that is no HDRI chain: its lighting branch baked to a map (or taken
+        from the bake cache), with its Sky Textures' suns as points of light."""
+        world = context.scene.world
+        probe = WorldProbe(world=world, hdris=())
+        check_world_edits(context.scene, probe, self.hide_world_lighting, self.keep_glossy, None)
+        steps = bake_steps(world, BakeSettings())
+        while True:
+            try:
+                progress.update(0.9 * next(steps))
+            except StopIteration as finished:
+                baked = finished.value
+                break
+        made = world_lights([MapSource(baked.radiance, 1.0)], self.count, self.method, self.horizon_split,
+                            irradiance_key=baked.key, point_lights=baked.point_lights)
+        return probe, baked, made
 
     def replace_lamps(self, scene, probe, made, document):
         """The new constellation in place of the last one, with its render settings, rig and world
@@ -117,7 +179,10 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             self.report({"WARNING"}, "No horizon split: " + ("one lamp cannot be split" if self.count == 1 else
                                                                "the world's Mapping tilts its up axis, so the horizon "
                                                                "is no row of the HDRI"))
-        if followed is None:
+        if not probe.hdris:
+            self.report({"WARNING"}, "These lamps were made from a bake of the world: they do not follow its later "
+                                     "changes; the panel says when it has changed, and Update Lights bakes it again")
+        elif followed is None:
             self.report({"WARNING"}, "These lamps do not follow later changes of the world (a rig follows one HDRI, "
                                      "and this world mixes several HDRIs or colours): run Create Lights again after "
                                      "changing it")
@@ -137,6 +202,8 @@ def _light_list(probe, pixels, made, options):
     lists every image under blender.sources, a Light Path split under blender.light_path. The
     operator's ``options`` are kept for Update."""
     world_map = made.world_map
+    if not probe.hdris:
+        return _baked_light_list(probe, pixels, made, options)
     main = next(hdri for hdri in probe.hdris if pixels[hdri.image].radiance.shape[:2] == world_map.radiance.shape[:2])
     blender = {"world": probe.world.name, "image": main.image.name, "reader": pixels[main.image].reader,
                "lookup_matrix": world_map.lookup_matrix.tolist(), "shadow_softness": options.shadow_softness,
@@ -155,6 +222,35 @@ def _light_list(probe, pixels, made, options):
                                sun_angle_rule=options.shadow_softness, sun_angle_scale=options.angle_scale)
 
 
+def _baked_light_list(probe, baked, made, options):
+    """The light-list document of a baked world (``baked``: world_bake.BakedWorld): its source is the bake,
+    named by the lighting branch's state; blender.bake holds the bake's settings, time and suns."""
+    settings = BakeSettings()
+    blender = {"world": probe.world.name, "image": None, "reader": "bake",
+               "lookup_matrix": made.world_map.lookup_matrix.tolist(), "shadow_softness": options.shadow_softness,
+               "angle_scale": options.angle_scale,
+               "options": {name: getattr(options, name) for name in LIGHT_OPTION_NAMES},
+               "bake": {"width": settings.width, "height": settings.height, "samples": settings.samples,
+                        "strips": settings.strips, "seconds": baked.seconds, "cached": baked.cached,
+                        "state": baked.key,
+                        "suns": [{"node": sun.node_name, "direction": sun.direction.tolist(),
+                                  "irradiance_rgb": sun.irradiance_rgb.tolist()} for sun in baked.suns]}}
+    return light_list_document(made.light_set, f"baked:{probe.world.name}", baked.key,
+                               extra={"irradiance_error": made.irradiance_error, "blender": blender},
+                               sun_angle_rule=options.shadow_softness, sun_angle_scale=options.angle_scale)
+
+
+def _needs_bake(world):
+    """Whether Create Lights bakes ``world``: it is no HDRI chain (a cached bake is then taken at once)."""
+    try:
+        find_world_probe(world)
+    except NotAnHdriChain:
+        return True
+    except ProbeError:
+        return False  # execute says what is wrong
+    return False
+
+
 def _irradiance_key(probe, pixels):
     """Names the world map's pixels for the irradiance cache: every image, weight, lookup and interpolation."""
     parts = [f"{pixels[hdri.image].sha256}:{pixels[hdri.image].radiance.shape}:{hdri.strength!r}:"
@@ -164,6 +260,8 @@ def _irradiance_key(probe, pixels):
 
 def _describe(probe):
     """'sky.exr', or 'sky.exr' x 0.5 + 'sun.hdr' x 0.5 + a uniform colour; and the Light Path branches taken."""
+    if not probe.hdris:
+        return f"a bake of world '{probe.world.name}'"
     if len(probe.hdris) == 1 and not any(probe.constant_rgb):
         what = f"'{probe.hdris[0].image.name}'"
     else:
