@@ -7,7 +7,7 @@ import bpy
 from ..core.color import luminance
 from .lamps import constellation_document, constellation_lamps, find_constellation
 from .properties import pass_settings
-from .rig import INTENSITY, LAMPS_GONE, ROTATION_OFFSET, SOFTNESS, rig_status
+from .rig import INTENSITY, LAMPS_GONE, ROTATION_OFFSET, SOFTNESS, baked_world_problem, rig_status
 
 
 def draw_panel(layout, context):
@@ -37,16 +37,28 @@ def draw_panel(layout, context):
         if error is not None:
             layout.label(text=f"Irradiance error: rms {error['rms']:.1%}, max {error['max']:.1%}",
                          icon="NONE")
-        draw_rig(layout, context.scene)
+        bake = document.get("blender", {}).get("bake")
+        if bake is not None:
+            layout.label(text=f"World baked ({bake['width']}x{bake['height']}): "
+                              + ("reused, unchanged" if bake["cached"] else f"{bake['seconds']:.1f} s"), icon="WORLD")
+        draw_rig(layout, context.scene, baked=bake is not None)
         row = layout.row(align=True)
         row.operator("world.median_cut_lights_clear", icon="X")
         row.operator("world.median_cut_lights_export", icon="EXPORT")
 
 
-def draw_rig(layout, scene):
-    """Whether the lamps follow the world (or Update when they cannot), and the rig's controls."""
+def draw_rig(layout, scene, baked=False):
+    """Whether the lamps follow the world (or Update when they cannot), and the rig's controls; for lamps
+    made from a bake of the world, whether it has changed since."""
     status = rig_status(scene)
     box = layout.box()
+    problem = baked_world_problem(scene) if baked else ""
+    if status is None and baked and constellation_lamps(find_constellation(scene)):
+        if problem:
+            _draw_problem(box, problem)
+        else:
+            box.label(text="Made from the world as it is now; Update Lights after changing it", icon="UNLINKED")
+        return
     if status is None:
         if constellation_lamps(find_constellation(scene)):
             box.label(text="Plain lamps: they do not follow the world", icon="UNLINKED")

@@ -38,6 +38,7 @@ from ..core.probe import ProbeError
 from ..core.sphere import aim_quaternion, cone_mean_cosine, euler_matrix
 from .lamps import (LAMP_KEY, OWNER_KEY, constellation_document, constellation_lamps, constellation_objects,
                     constellation_world, find_constellation, world_constellations)
+from .world_bake import BakeSettings, world_state_key
 from .world_probe import ValueHolder, find_world_probe
 
 RIG_NAME = "Median Cut Lights Rig"
@@ -258,6 +259,27 @@ def _world_problem(scene, rig, record):
     if hdri is None:
         return f"World '{world.name}' now mixes several HDRIs or colours; a rig follows one HDRI"
     return _stage_problem(rig, record, world, hdri, _plan(hdri), constellation_lamps(rig[OWNER_KEY]))
+
+
+def baked_world_problem(scene):
+    """Why the scene's lamps, made from a bake of its world, no longer match it ("" when they do or were
+    not baked): a changed procedural input (sun elevation, a ramp) changes the lighting branch's state."""
+    document = constellation_document(scene)
+    bake = (document or {}).get("blender", {}).get("bake")
+    if bake is None:
+        return ""
+    world = constellation_world(scene)
+    if world is None or scene.world != world:
+        return "The scene's world is no longer the one these lights were baked from: click Update Lights"
+    settings = BakeSettings(width=bake["width"], height=bake["height"], samples=bake["samples"],
+                            strips=bake["strips"])
+    try:
+        state = world_state_key(world, settings)
+    except ProbeError as error:
+        return str(error)
+    if state != bake["state"]:
+        return f"World '{world.name}' has changed since it was baked: click Update Lights to bake it again"
+    return ""
 
 
 def followable_hdri(probe):
