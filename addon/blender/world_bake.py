@@ -38,7 +38,7 @@ from .world_visibility import added_node_names
 
 NAME = "Median Cut Lights Bake"  # the temporary scene, camera and world copies
 DISC_SKY_TYPES = frozenset({"NISHITA", "SINGLE_SCATTERING", "MULTIPLE_SCATTERING"})  # Sky Textures with a sun disc
-SUN_PIXELS = 24  # pixels across the sun disc in its window
+SUN_PIXELS = 48  # pixels across the sun disc in its window: within 0.1 % of a Cycles render of a plane facing it
 SUN_WINDOW = 4.0  # the window's width in sun diameters
 CACHE_SIZE = 4  # bakes kept
 # What a distant light cannot reproduce, by node type: the outputs refused (None: all) and why.
@@ -329,10 +329,10 @@ class _BakeScene:
         latitudes = (max(-math.pi / 2.0, latitude - half), min(math.pi / 2.0, latitude + half))
         longitude_half = min(math.pi, half / max(math.cos(latitude) - math.sin(half), 1e-3))
         longitudes = (-azimuth - longitude_half, -azimuth + longitude_half)  # the camera's longitude is -azimuth
+        without = self._render(pixels, pixels, latitudes, longitudes)  # discs off, as for the strips: no new sky
         self._set_discs(self._copied_node(place))
         with_disc = self._render(pixels, pixels, latitudes, longitudes)
         self._set_discs(None)
-        without = self._render(pixels, pixels, latitudes, longitudes)
         irradiance = window_irradiance(np.clip(with_disc - without, 0.0, None), latitudes, 2.0 * longitude_half)
         return BakedSun(place.node_name, direction, irradiance)
 
@@ -356,7 +356,8 @@ class _BakeScene:
         """A copy of the world (and of its node groups) lit as a diffuse ray sees it."""
         copy = self._new(self.world.copy())
         copy.name = NAME
-        copy.cycles_visibility.camera = True
+        if not copy.cycles_visibility.camera:  # set only where needed: its update callback tags the scene's world
+            copy.cycles_visibility.camera = True
         copy.cycles["sampling_method"] = 0  # NONE: nothing samples the world as a light (no update callback)
         groups = {}
         pending = [copy.node_tree]
@@ -381,8 +382,8 @@ class _BakeScene:
         """Every disc Sky Texture of the copies off, but ``lit`` (a copied node, or None) on."""
         for tree in [self.copy.node_tree, *self.copied_groups.values()]:
             for node in tree.nodes:
-                if node.type == "TEX_SKY" and node.sky_type in DISC_SKY_TYPES:
-                    node.sun_disc = node == lit
+                if node.type == "TEX_SKY" and node.sky_type in DISC_SKY_TYPES and node.sun_disc != (node == lit):
+                    node.sun_disc = node == lit  # set only when it changes: each change computes the sky again
 
     def _render_settings(self, scene):
         render = scene.render

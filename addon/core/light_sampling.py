@@ -9,11 +9,22 @@ sunset.exr at N = 64, where the tree-less renders won per second of rendering, a
 Cathedral (pbrt's map, lit from below in Blender's frame), where they were 7 times noisier. A world
 that still lights reflections is a light of its own that gets one pick in N + 1 without the
 tree: there the tree is kept.
+
+A baked sky's sun holds most of the energy (75 % for a Sky Texture with its sun at 20 degrees),
+and the median cut can split it only into the few pixels it was put in: picked N times too rarely,
+its light comes in rare huge samples. The second moment of uniform picks relative to the squared
+mean, N sum(s^2) / sum(s)^2 of the strengths s, is 1 for equal suns and N when one holds all: 15
+for that sky in 64 median-cut lamps, where the per-pixel L1 against the world was 72 % without the
+tree and 12 % with it (benchmarks/any_world.py, 16 samples, 80 x 60). So the tree is also kept above
+MAX_UNEVENNESS. Of Blender's bundled HDRIs in 16, 64 or 256 lights, the median cuts stay at or below
+5 (forest and sunset, where the tree-less renders won, near 1) but sunrise.exr's 256 (19), and of
+the variance cuts sunrise.exr's 64 and 256 and city, interior and night's 256 pass it.
 """
 
 import numpy as np
 
 MAX_HIDDEN_SHARE = 0.5  # of the energy below the horizon, for the tree to be left off
+MAX_UNEVENNESS = 10.0  # picking_unevenness, for the tree to be left off
 
 
 def below_horizon_share(light_set):
@@ -24,7 +35,15 @@ def below_horizon_share(light_set):
     return float(strengths[below].sum() / total) if total > 0.0 else 0.0
 
 
+def picking_unevenness(light_set):
+    """N sum(s^2) / sum(s)^2 of the lights' strengths s: 1 when all are equal, N when one holds all."""
+    strengths = np.array([light.strength for light in light_set.lights], np.float64)
+    total = strengths.sum()
+    return float(len(strengths) * np.sum(strengths ** 2) / total ** 2) if total > 0.0 else 1.0
+
+
 def light_tree_pays(light_set, world_lights):
     """Whether the light tree should be on for ``light_set``; ``world_lights``: the world still
     lights something (reflections) beside the lamps."""
-    return world_lights or below_horizon_share(light_set) > MAX_HIDDEN_SHARE
+    return (world_lights or below_horizon_share(light_set) > MAX_HIDDEN_SHARE
+            or picking_unevenness(light_set) > MAX_UNEVENNESS)

@@ -189,7 +189,6 @@ def test_sun_energy_against_a_cycles_render_of_a_plane_facing_the_sun(empty_file
         means.append(np.mean(np.array(image.pixels[:]).reshape(-1, 4)[:, :3], axis=0))
         bpy.data.images.remove(image)
     rendered = math.pi * (means[0] - means[1])
-    print("SUN", sun.irradiance_rgb, rendered, means[1])
     np.testing.assert_allclose(sun.irradiance_rgb, rendered, rtol=0.01)
 
 
@@ -309,6 +308,7 @@ def test_create_lights_on_a_sky_and_the_panel_state(empty_file):
     brightest = max(document["lights"], key=lambda light: light["strength"])
     assert math.degrees(math.acos(min(1.0, float(np.dot(brightest["direction"], sun["direction"]))))) < 1.0
     assert baked_world_problem(empty_file) == ""
+    assert empty_file.cycles.use_light_tree  # Automatic: the sun holds most of the light (core.light_sampling)
     assert bpy.ops.world.median_cut_lights(count=16) == {"FINISHED"}
     assert constellation_document(empty_file)["blender"]["bake"]["cached"]
     sky.sun_elevation = math.radians(25.0)

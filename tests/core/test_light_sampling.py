@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from addon.core.light_sampling import below_horizon_share, light_tree_pays
+from addon.core.light_sampling import below_horizon_share, light_tree_pays, picking_unevenness
 from addon.core.lights import Light, LightSet
 
 
@@ -33,3 +33,18 @@ def test_mirroring_the_sky_swaps_the_shares(lights):
     on_the_horizon = sum(s for z, s in lights if z == 0.0) / sum(s for _, s in lights)
     assert below_horizon_share(light_set(lights)) + below_horizon_share(mirrored) == pytest.approx(
         1.0 - on_the_horizon, abs=1e-12)
+
+
+def test_one_sun_holding_most_of_the_light_keeps_the_tree():
+    """A baked sky: 63 equal faint suns and one with 60 % of the energy, all above the horizon."""
+    sky = light_set([(0.5, 0.4 / 63.0)] * 63 + [(0.3, 0.6)])
+    assert picking_unevenness(sky) == pytest.approx(64 * (63 * (0.4 / 63.0) ** 2 + 0.36), rel=1e-12)  # by hand
+    assert light_tree_pays(sky, world_lights=False)
+    assert not light_tree_pays(light_set([(0.5, 1.0)] * 63 + [(0.5, 20.0)]), world_lights=False)  # 64 x 463 / 83^2: 4.3
+
+
+@given(st.lists(st.floats(0.01, 100.0), min_size=1, max_size=30))
+def test_unevenness_is_one_for_equal_suns_and_at_most_their_number(strengths):
+    unevenness = picking_unevenness(light_set([(0.5, s) for s in strengths]))
+    assert 1.0 - 1e-9 <= unevenness <= len(strengths) + 1e-9
+    assert picking_unevenness(light_set([(0.5, strengths[0])] * len(strengths))) == pytest.approx(1.0)
