@@ -2,6 +2,7 @@
 the cache, clean-up, refusals, and Create Lights on a baked world."""
 
 import glob
+import json
 import math
 import os
 import tempfile
@@ -15,7 +16,7 @@ from addon.blender.lamps import constellation_document
 from addon.blender.rig import baked_world_problem
 from addon.blender.world_bake import BakeSettings, bake_steps, bake_world
 from addon.core.probe import ProbeError
-from addon.core.sphere import direction_from_angles, row_solid_angles
+from addon.core.sphere import aim_quaternion, direction_from_angles, row_solid_angles
 from addon.core.sun_disc import window_centroid
 
 from .worlds import environment_world, generated_image, new_world
@@ -165,12 +166,12 @@ def test_sun_energy_against_a_cycles_render_of_a_plane_facing_the_sun(empty_file
     material.node_tree.links.new(diffuse.outputs[0], material.node_tree.nodes["Material Output"].inputs["Surface"])
     plane.data.materials.append(material)
     plane.rotation_mode = "QUATERNION"
-    plane.rotation_quaternion = _aim(sun.direction)
+    plane.rotation_quaternion = aim_quaternion(sun.direction)
     camera = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     camera.data.type, camera.data.ortho_scale = "ORTHO", 1.0
     camera.location = 3.0 * sun.direction
     camera.rotation_mode = "QUATERNION"
-    camera.rotation_quaternion = _aim(sun.direction)
+    camera.rotation_quaternion = aim_quaternion(sun.direction)
     scene.collection.objects.link(camera)
     scene.camera = camera
     render = scene.render
@@ -190,12 +191,6 @@ def test_sun_energy_against_a_cycles_render_of_a_plane_facing_the_sun(empty_file
         bpy.data.images.remove(image)
     rendered = math.pi * (means[0] - means[1])
     np.testing.assert_allclose(sun.irradiance_rgb, rendered, rtol=0.01)
-
-
-def _aim(direction):
-    """A quaternion turning +Z onto ``direction``."""
-    from addon.core.sphere import aim_quaternion
-    return aim_quaternion(direction)
 
 
 @pytest.mark.parametrize("sky_type", SKY_TYPES)
@@ -295,7 +290,7 @@ def test_a_world_with_no_output_and_a_night_sky_are_refused(empty_file):
         bake_world(world, TINY)
 
 
-def test_create_lights_on_a_sky_and_the_panel_state(empty_file):
+def test_create_lights_on_a_sky_and_the_panel_state(empty_file, tmp_path):
     world, sky = sky_world(empty_file, elevation_deg=20.0, rotation_deg=30.0)
     assert bpy.ops.world.median_cut_lights(count=16) == {"FINISHED"}
     document = constellation_document(empty_file)
@@ -316,3 +311,8 @@ def test_create_lights_on_a_sky_and_the_panel_state(empty_file):
     assert bpy.ops.world.median_cut_lights_update() == {"FINISHED"}
     assert baked_world_problem(empty_file) == ""
     assert not constellation_document(empty_file)["blender"]["bake"]["cached"]
+    exported = tmp_path / "sky.json"
+    assert bpy.ops.world.median_cut_lights_export(filepath=str(exported)) == {"FINISHED"}
+    lights = json.loads(exported.read_text())["lights"]
+    assert [light["direction"] for light in lights] == pytest.approx(
+        [light["direction"] for light in constellation_document(empty_file)["lights"]], abs=1e-6)
