@@ -6,6 +6,7 @@ import json
 import math
 import os
 import tempfile
+from types import SimpleNamespace
 
 import bpy
 import numpy as np
@@ -13,6 +14,7 @@ import pytest
 
 from addon.blender import world_bake
 from addon.blender.lamps import constellation_document
+from addon.blender.operators.create_lights import WORLD_OT_median_cut_lights
 from addon.blender.rig import baked_world_problem
 from addon.blender.world_bake import BakeSettings, bake_steps, bake_world
 from addon.core.probe import ProbeError
@@ -314,5 +316,55 @@ def test_create_lights_on_a_sky_and_the_panel_state(empty_file, tmp_path):
     exported = tmp_path / "sky.json"
     assert bpy.ops.world.median_cut_lights_export(filepath=str(exported)) == {"FINISHED"}
     lights = json.loads(exported.read_text())["lights"]
-    assert [light["direction"] for light in lights] == pytest.approx(
-        [light["direction"] for light in constellation_document(empty_file)["lights"]], abs=1e-6)
+    np.testing.assert_allclose([light["direction"] for light in lights],
+                               [light["direction"] for light in constellation_document(empty_file)["lights"]],
+                               atol=1e-6)
+
+
+class _WindowManager:
+    """What the operator's modal bake asks of the window manager, recorded."""
+
+    def __init__(self):
+        self.progress, self.calls = [], []
+
+    def progress_update(self, value):
+        self.progress.append(value)
+
+    def progress_end(self):
+        self.calls.append("progress_end")
+
+    def event_timer_remove(self, timer):
+        self.calls.append(("timer_remove", timer))
+
+
+def _modal_operator(world):
+    """Create Lights' modal handler as invoke leaves it, with a recorded window manager and report."""
+    operator_class = WORLD_OT_median_cut_lights
+    state = SimpleNamespace(_steps=bake_steps(world, TINY), _timer="timer", reports=[], executed=[])
+    state.report = lambda kind, message: state.reports.append((kind, message))
+    state.execute = lambda context: state.executed.append(context) or {"FINISHED"}
+    state._end_bake = lambda context: operator_class._end_bake(state, context)
+    context = SimpleNamespace(window_manager=_WindowManager())
+    return (lambda event: operator_class.modal(state, context, SimpleNamespace(type=event))), state, context
+
+
+def test_modal_bake_shows_progress_and_esc_leaves_nothing(empty_file):
+    world, _ = sky_world(empty_file)
+    before, folders = _datablocks(), _bake_folders()
+    modal, state, context = _modal_operator(world)
+    assert modal("MOUSEMOVE") == {"RUNNING_MODAL"} and context.window_manager.progress == []
+    assert modal("TIMER") == {"RUNNING_MODAL"} and context.window_manager.progress == [1.0 / (TINY.strips + 2)]
+    assert modal("ESC") == {"CANCELLED"}
+    assert context.window_manager.calls == [("timer_remove", "timer"), "progress_end"]
+    assert state.executed == [] and "cancelled" in state.reports[0][1]
+    after = _datablocks()
+    after["images"] = [name for name in after["images"] if name != "Render Result"]
+    assert after == before and _bake_folders() == folders and world_bake._cache == {}
+
+
+def test_modal_bake_runs_create_lights_when_done(empty_file):
+    world, _ = sky_world(empty_file)
+    modal, state, context = _modal_operator(world)
+    while not state.executed:
+        assert modal("TIMER") in ({"RUNNING_MODAL"}, {"FINISHED"})
+    assert context.window_manager.progress[-1] == 1.0 and len(world_bake._cache) == 1

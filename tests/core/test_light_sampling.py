@@ -39,8 +39,10 @@ def test_one_sun_holding_most_of_the_light_keeps_the_tree():
     """A baked sky: 63 equal faint suns and one with 60 % of the energy, all above the horizon."""
     sky = light_set([(0.5, 0.4 / 63.0)] * 63 + [(0.3, 0.6)])
     assert picking_unevenness(sky) == pytest.approx(64 * (63 * (0.4 / 63.0) ** 2 + 0.36), rel=1e-12)  # by hand
-    assert light_tree_pays(sky, world_lights=False)
+    assert light_tree_pays(sky, world_lights=False)  # 23.2 against 64 / 8
     assert not light_tree_pays(light_set([(0.5, 1.0)] * 63 + [(0.5, 20.0)]), world_lights=False)  # 64 x 463 / 83^2: 4.3
+    assert light_tree_pays(light_set([(0.5, 1.0)] * 15 + [(0.5, 10.0)]), world_lights=False)  # 16 x 115 / 25^2: 2.9
+    assert not light_tree_pays(light_set([(0.5, 1.0)] * 15 + [(0.5, 5.0)]), world_lights=False)  # 16 x 40 / 20^2: 1.6
 
 
 @given(st.lists(st.floats(0.01, 100.0), min_size=1, max_size=30))

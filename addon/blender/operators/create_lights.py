@@ -78,7 +78,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             return {"RUNNING_MODAL"}
         except StopIteration:  # baked and cached: execute finds it there
             self._end_bake(context)
-        except ProbeError as error:
+        except Exception as error:  # a ProbeError, or a render that failed: the bake has removed what it made
             self._end_bake(context)
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
