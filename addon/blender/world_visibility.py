@@ -16,6 +16,14 @@ the world:
   captures it once, as a glossy ray, for diffuse and glossy light alike: there the world keeps
   its diffuse light too.
 
+While the world lights nothing (World in Reflections off), Cycles' world importance sampling is
+switched off too (world.cycles.sampling_method NONE): a sampled world that is black off camera
+only wastes light samples, and for a Sky Texture with its sun disc Cycles aims them at the sun
+from the node's settings. Measured (a sky with its sun at 20 degrees, 64 lamps, 128 samples,
+100 x 75, benchmarks/any_world.py's scene): with the world sampled, the lamp render's mean was
+1.8 % low and its per-pixel L1 4.5 % against the same lamps with it off, and it took 8.4 s against
+5.3 s; for a plain HDRI L1 1.6 %, 9.9 s against 5.6 s.
+
 EEVEE also extracts a sun from the world's brightest texels (world.sun_threshold): from the
 glossy capture, that would add a second, extracted sun on top of the lamps, so it is switched
 off (threshold 0) while the world's lighting is hidden.
@@ -32,6 +40,7 @@ RECORD_KEY = "median_cut_lights_world"  # on the world: JSON of what hide_world_
 NODE_PREFIX = "Median Cut Lights"
 HIDDEN_WORLD_SETTINGS = {"sun_threshold": 0.0}  # EEVEE: no sun extracted from the world
 REFLECTING_WORLD_SETTINGS = {"cycles_visibility.diffuse": False, "cycles_visibility.scatter": False}
+UNSAMPLED_WORLD_SETTINGS = {"cycles.sampling_method": "NONE"}  # Cycles: no light samples for a black world
 
 
 def hide_world_lighting(world, keep_glossy=False):
@@ -40,7 +49,7 @@ def hide_world_lighting(world, keep_glossy=False):
     tree = world.node_tree
     outputs = {node.name: node for node in (tree.get_output_node("CYCLES"), tree.get_output_node("EEVEE")) if node}
     record = {"nodes": [], "links": [], "settings": {}}
-    settings = {**HIDDEN_WORLD_SETTINGS, **(REFLECTING_WORLD_SETTINGS if keep_glossy else {})}
+    settings = {**HIDDEN_WORLD_SETTINGS, **(REFLECTING_WORLD_SETTINGS if keep_glossy else UNSAMPLED_WORLD_SETTINGS)}
     record["settings"] = set_recorded(world, settings)
     for index, output in enumerate(outputs.values()):
         surface = output.inputs["Surface"]

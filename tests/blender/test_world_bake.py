@@ -306,6 +306,7 @@ def test_create_lights_on_a_sky_and_the_panel_state(empty_file, tmp_path):
     assert math.degrees(math.acos(min(1.0, float(np.dot(brightest["direction"], sun["direction"]))))) < 1.0
     assert baked_world_problem(empty_file) == ""
     assert empty_file.cycles.use_light_tree  # Automatic: the sun holds most of the light (core.light_sampling)
+    assert world.cycles.sampling_method == "NONE"  # hidden: Cycles aims no light samples at the hidden sky's sun
     assert bpy.ops.world.median_cut_lights(count=16) == {"FINISHED"}
     assert constellation_document(empty_file)["blender"]["bake"]["cached"]
     sky.sun_elevation = math.radians(25.0)
@@ -319,6 +320,8 @@ def test_create_lights_on_a_sky_and_the_panel_state(empty_file, tmp_path):
     np.testing.assert_allclose([light["direction"] for light in lights],
                                [light["direction"] for light in constellation_document(empty_file)["lights"]],
                                atol=1e-6)
+    assert bpy.ops.world.median_cut_lights_clear() == {"FINISHED"}
+    assert world.cycles.sampling_method == "AUTOMATIC" and not world.cycles.is_property_set("sampling_method")
 
 
 class _WindowManager:
