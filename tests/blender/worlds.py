@@ -80,6 +80,7 @@ def world_tree_snapshot(world):
                     link.is_muted) for link in tree.links)
     visibility = {flag: getattr(world.cycles_visibility, flag)  # read first: bpy 4.2 creates it as an ID property
                   for flag in ("camera", "diffuse", "glossy", "transmission", "scatter")}
+    visibility["sampling_method"] = world.cycles.sampling_method  # as cycles_visibility: 4.2 creates the group
     properties = {key: world[key].to_dict() if hasattr(world[key], "to_dict") else world[key] for key in world.keys()}
     return {"nodes": nodes, "links": links, "id_properties": properties, "visibility": visibility,
             "color": tuple(world.color)}
