@@ -62,7 +62,8 @@ MATH = {"ADD": (2, operator.add), "SUBTRACT": (2, operator.sub), "MULTIPLY": (2,
 
 class NotAnHdriChain(ProbeError):
     """A Background colour that is not an Environment Texture (through colour nodes evaluated on its
-    pixels) nor a fixed colour: lamps for it need the world baked to a map first."""
+    pixels) nor a fixed colour, or a strength, Mix factor or Mapping value driven by a texture: lamps
+    for it need the world baked to a map first."""
 
     def __init__(self, message, node):
         super().__init__(message)
@@ -400,8 +401,8 @@ def _diffuse_ray_value(socket, groups, label):
         if not math.isfinite(value):
             raise ProbeError(f"{label}: Math '{node.name}' gives {value} for a diffuse ray")
         return float(value), any(by_ray for _, by_ray in values)
-    raise ProbeError(f"{label} is driven by '{node.name}' ({node.bl_label}); only fixed values, Value nodes, "
-                     "Light Path ray types and Math nodes of them can be followed")
+    raise NotAnHdriChain(f"{label} is driven by '{node.name}' ({node.bl_label}); only fixed values, Value nodes, "
+                         "Light Path ray types and Math nodes of them can be followed", node)
 
 
 def _constant(socket, groups, label):
@@ -426,8 +427,8 @@ def _constant_holder(socket, groups, label):
         return source.socket
     if source.node.type in ("VALUE", "RGB"):
         return source.node.outputs[0]
-    raise ProbeError(f"{label} is driven by '{source.node.name}' ({source.node.bl_label}); "
-                     "only fixed values can be turned into lights")
+    raise NotAnHdriChain(f"{label} is driven by '{source.node.name}' ({source.node.bl_label}); "
+                         "only fixed values can be turned into lights", source.node)
 
 
 def _source(socket, groups):

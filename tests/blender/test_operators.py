@@ -327,12 +327,6 @@ def _nan_mapping_rotation(scene, tmp_path):
     add_mapping(world, texture, rotation=(0.0, float("nan"), 0.0))
 
 
-def _texture_driven_mix(scene, tmp_path):
-    world, mix, _, _ = two_hdri_world(scene)
-    noise = world.node_tree.nodes.new("ShaderNodeTexNoise")
-    world.node_tree.links.new(noise.outputs["Fac"], mix.inputs["Fac"])
-
-
 def _black(scene, tmp_path):
     environment_world(scene, generated_image("black", np.zeros((16, 32, 3), np.float32)))
 
@@ -372,7 +366,6 @@ def _small_probe(scene, tmp_path):
     (_small_probe, 513, "between 1 and 512"),
     (_nan_strength, 8, "Strength is nan"),
     (_nan_mapping_rotation, 8, "Rotation is \\(0.0, nan, 0.0\\)"),
-    (_texture_driven_mix, 8, "Fac is driven by 'Noise Texture'"),
 ])
 def test_errors_leave_the_scene_as_it_was(empty_file, tmp_path, setup, count, message):
     setup(empty_file, tmp_path)

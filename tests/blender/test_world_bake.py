@@ -129,6 +129,26 @@ def test_mix_of_an_hdri_and_a_gradient_is_baked_whole(empty_file):
     np.testing.assert_allclose(_energy(bake_world(world, TINY).radiance), expected, rtol=2e-3)
 
 
+def test_a_mix_driven_by_a_texture_is_baked_not_refused(empty_file):
+    """Two flat HDRIs (radiance 1 and 5) mixed by a Noise Texture: the bake lies between them, everywhere,
+    and Create Lights makes lamps of it."""
+    world, _, first = environment_world(empty_file, generated_image("one", np.ones((64, 128, 3), np.float32)))
+    tree = world.node_tree
+    texture = tree.nodes.new("ShaderNodeTexEnvironment")
+    texture.image = generated_image("five", np.full((64, 128, 3), 5.0, np.float32))
+    second = tree.nodes.new("ShaderNodeBackground")
+    tree.links.new(texture.outputs["Color"], second.inputs["Color"])
+    mix, noise = tree.nodes.new("ShaderNodeMixShader"), tree.nodes.new("ShaderNodeTexNoise")
+    tree.links.new(noise.outputs["Fac"], mix.inputs["Fac"])
+    tree.links.new(first.outputs[0], mix.inputs[1])
+    tree.links.new(second.outputs[0], mix.inputs[2])
+    tree.links.new(mix.outputs[0], tree.nodes["World Output"].inputs["Surface"])
+    radiance = bake_world(world, TINY).radiance
+    assert radiance.min() >= 1.0 - 1e-4 and radiance.max() <= 5.0 + 1e-4 and radiance.std() > 0.1
+    assert bpy.ops.world.median_cut_lights(count=8) == {"FINISHED"}
+    assert constellation_document(empty_file)["blender"]["bake"]["width"] == BakeSettings().width
+
+
 def test_sun_direction_is_the_sky_texture_settings_and_the_rendered_disc(empty_file):
     """Against the node's settings (Blender's convention: rotation 0 towards +Y, turning towards +X) and
     against the disc's centroid in a brute-force window render at four times the bake's resolution."""
