@@ -215,6 +215,34 @@ def test_sun_energy_against_a_cycles_render_of_a_plane_facing_the_sun(empty_file
     np.testing.assert_allclose(sun.irradiance_rgb, rendered, rtol=0.01)
 
 
+def test_a_sky_inside_a_node_group_bakes_as_the_same_sky_outside(empty_file):
+    """The group (with a Light Path split inside it) is copied for the bake and its sun found there."""
+    world, sky = sky_world(empty_file)
+    outside = bake_world(world, TINY)
+    group = bpy.data.node_groups.new("Sky Group", "ShaderNodeTree")
+    group.interface.new_socket("Color", in_out="OUTPUT", socket_type="NodeSocketColor")
+    inner = group.nodes.new("ShaderNodeTexSky")
+    for name in ("sky_type", "sun_elevation", "sun_rotation"):
+        setattr(inner, name, getattr(sky, name))
+    path, mix = group.nodes.new("ShaderNodeLightPath"), group.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    mix.inputs["B"].default_value = (0.0, 0.0, 0.0, 1.0)  # what the camera would see
+    group.links.new(path.outputs["Is Camera Ray"], mix.inputs["Factor"])
+    group.links.new(inner.outputs["Color"], mix.inputs["A"])
+    output = group.nodes.new("NodeGroupOutput")
+    group.links.new(mix.outputs["Result"], output.inputs[0])
+    node = world.node_tree.nodes.new("ShaderNodeGroup")
+    node.node_tree = group
+    world.node_tree.nodes.remove(sky)
+    world.node_tree.links.new(node.outputs[0], world.node_tree.nodes["Background"].inputs["Color"])
+    before = _datablocks()
+    inside = bake_world(world, TINY)
+    assert _datablocks() == before
+    np.testing.assert_allclose(inside.radiance, outside.radiance, rtol=1e-5, atol=1e-6)
+    [sun_inside], [sun_outside] = inside.suns, outside.suns
+    np.testing.assert_allclose(sun_inside.irradiance_rgb, sun_outside.irradiance_rgb, rtol=1e-5)
+
+
 @pytest.mark.parametrize("sky_type", SKY_TYPES)
 def test_every_sky_model_bakes(empty_file, sky_type):
     world, _ = sky_world(empty_file, sky_type=sky_type)
