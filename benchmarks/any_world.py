@@ -2,8 +2,9 @@
 
     .venv/bin/python benchmarks/any_world.py                       # sky (sun at 20 degrees) and gradient
     .venv/bin/python benchmarks/any_world.py --samples 512 --size 240 180 --count 64
+    .venv/bin/python benchmarks/any_world.py --engine EEVEE --samples 64
 
-For each world, Cycles renders a diffuse scene built here (a ground plane, a cube, a sphere and a
+For each world, Cycles (or EEVEE) renders a diffuse scene built here (a ground plane, a cube, a sphere and a
 thin pole for long shadows; albedo 0.8, direct and indirect light) lit by the world itself and by
 Create Lights' lamps (Hide World Lighting on). Against the world's render it prints, over the pixels
 that see a surface: the lamp render's mean relative to the world's, and the per-pixel L1 relative to
@@ -38,6 +39,7 @@ def parse():
     parser.add_argument("--size", type=int, nargs=2, default=(200, 150), metavar=("WIDTH", "HEIGHT"))
     parser.add_argument("--count", type=int, default=64, help="lamps")
     parser.add_argument("--elevation", type=float, default=20.0, help="the Sky Texture's sun elevation, degrees")
+    parser.add_argument("--engine", choices=("CYCLES", "EEVEE"), default="CYCLES")
     return parser.parse_args()
 
 
@@ -92,7 +94,7 @@ def hdri_world(name, radiance):
     return world
 
 
-def build_scene(size, samples):
+def build_scene(size, samples, engine):
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     scene = bpy.context.scene
     bpy.ops.mesh.primitive_plane_add(size=30.0)
@@ -105,7 +107,7 @@ def build_scene(size, samples):
     camera.rotation_euler = (math.radians(62.0), 0.0, math.radians(45.0))
     scene.collection.objects.link(camera)
     scene.camera = camera
-    configure_render(scene, "CYCLES", samples, 100)
+    configure_render(scene, engine, samples, 100)
     scene.render.resolution_x, scene.render.resolution_y = size
     scene.render.film_transparent = True  # alpha marks the pixels that see a surface
     scene.render.image_settings.color_mode = "RGBA"
@@ -153,11 +155,12 @@ def main():
     options = parse()
     addon.register()
     folder = tempfile.mkdtemp(prefix="any_world_")
-    print(f"Blender {bpy.app.version_string}, {options.size[0]}x{options.size[1]}, {options.samples} samples, "
+    print(f"Blender {bpy.app.version_string}, {options.engine}, {options.size[0]}x{options.size[1]}, "
+          f"{options.samples} samples, "
           f"{options.count} lamps, load {os.getloadavg()[0]:.1f}", flush=True)
     for tag, label, make in (("sky", f"sky, sun at {options.elevation:g} deg", lambda: sky_world(options.elevation)),
                              ("gradient", "gradient (Color Ramp)", gradient_world)):
-        scene = build_scene(options.size, options.samples)
+        scene = build_scene(options.size, options.samples, options.engine)
         world = make()
         world_bake.clear_cache()
         started = time.perf_counter()
