@@ -39,7 +39,7 @@ from ..core.sphere import aim_quaternion, cone_mean_cosine, euler_matrix
 from .lamps import (LAMP_KEY, OWNER_KEY, constellation_document, constellation_lamps, constellation_objects,
                     constellation_world, find_constellation, world_constellations)
 from .world_bake import BakeSettings, world_state_key
-from .world_probe import ValueHolder, find_world_probe
+from .world_probe import NotAnHdriChain, ValueHolder, find_world_probe
 
 RIG_NAME = "Median Cut Lights Rig"
 RIG_KEY = "median_cut_lights_rig"  # on the top Empty: JSON of what the rig was made to follow
@@ -251,6 +251,9 @@ def _world_problem(scene, rig, record):
     gone = _gone_node_problem(world, record)
     try:
         probe = find_world_probe(world)
+    except NotAnHdriChain as error:
+        return (f"World '{world.name}' is no longer an HDRI the rig can follow ({error.node.name}): click Update "
+                "Lights to bake it into lamps")
     except ProbeError as error:
         return f"{gone}; {error}" if gone else str(error)
     if gone:

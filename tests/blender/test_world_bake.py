@@ -15,7 +15,7 @@ import pytest
 from addon.blender import world_bake
 from addon.blender.lamps import constellation_document
 from addon.blender.operators.create_lights import WORLD_OT_median_cut_lights
-from addon.blender.rig import baked_world_problem
+from addon.blender.rig import baked_world_problem, rig_status
 from addon.blender.world_bake import BakeSettings, bake_steps, bake_world
 from addon.core.probe import ProbeError
 from addon.core.sphere import aim_quaternion, direction_from_angles, row_solid_angles
@@ -419,3 +419,15 @@ def test_modal_bake_runs_create_lights_when_done(empty_file):
     while not state.executed:
         assert modal("TIMER") in ({"RUNNING_MODAL"}, {"FINISHED"})
     assert context.window_manager.progress[-1] == 1.0 and len(world_bake._cache) == 1
+
+
+def test_an_hdri_rig_whose_world_becomes_a_sky_asks_for_update(empty_file):
+    world, texture, background = environment_world(empty_file, generated_image("grey", np.ones((16, 32, 3),
+                                                                                                np.float32)))
+    assert bpy.ops.world.median_cut_lights(count=4) == {"FINISHED"}
+    sky = world.node_tree.nodes.new("ShaderNodeTexSky")
+    world.node_tree.links.new(sky.outputs["Color"], background.inputs["Color"])
+    assert rig_status(empty_file).problem == ("World 'World' is no longer an HDRI the rig can follow (Sky Texture): "
+                                              "click Update Lights to bake it into lamps")
+    assert bpy.ops.world.median_cut_lights_update() == {"FINISHED"}
+    assert rig_status(empty_file) is None and constellation_document(empty_file)["blender"]["bake"]["suns"]
