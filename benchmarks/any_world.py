@@ -154,24 +154,24 @@ def measure(scene, world, count, folder, label, tag):
 def main():
     options = parse()
     addon.register()
-    folder = tempfile.mkdtemp(prefix="any_world_")
     print(f"Blender {bpy.app.version_string}, {options.engine}, {options.size[0]}x{options.size[1]}, "
-          f"{options.samples} samples, "
-          f"{options.count} lamps, load {os.getloadavg()[0]:.1f}", flush=True)
-    for tag, label, make in (("sky", f"sky, sun at {options.elevation:g} deg", lambda: sky_world(options.elevation)),
-                             ("gradient", "gradient (Color Ramp)", gradient_world)):
-        scene = build_scene(options.size, options.samples, options.engine)
-        world = make()
-        world_bake.clear_cache()
-        started = time.perf_counter()
-        baked = world_bake.bake_world(world)
-        print(f"{label}: default bake {time.perf_counter() - started:.2f} s", flush=True)
-        measure(scene, world, options.count, folder, label, tag)
-        radiance = baked.radiance
-        for direction, irradiance in baked.point_lights:
-            radiance = add_point_light(radiance, direction, irradiance)
-        measure(scene, hdri_world(f"{world.name} as HDRI", radiance), options.count, folder,
-                "  the same as a plain HDRI", f"{tag}-hdri")
+          f"{options.samples} samples, {options.count} lamps, load {os.getloadavg()[0]:.1f}", flush=True)
+    with tempfile.TemporaryDirectory(prefix="any_world_") as folder:  # the renders, gone afterwards
+        worlds = (("sky", f"sky, sun at {options.elevation:g} deg", lambda: sky_world(options.elevation)),
+                  ("gradient", "gradient (Color Ramp)", gradient_world))
+        for tag, label, make in worlds:
+            scene = build_scene(options.size, options.samples, options.engine)
+            world = make()
+            world_bake.clear_cache()
+            started = time.perf_counter()
+            baked = world_bake.bake_world(world)
+            print(f"{label}: default bake {time.perf_counter() - started:.2f} s", flush=True)
+            measure(scene, world, options.count, folder, label, tag)
+            radiance = baked.radiance
+            for direction, irradiance in baked.point_lights:
+                radiance = add_point_light(radiance, direction, irradiance)
+            measure(scene, hdri_world(f"{world.name} as HDRI", radiance), options.count, folder,
+                    "  the same as a plain HDRI", f"{tag}-hdri")
     print(f"load after {os.getloadavg()[0]:.1f}")
 
 
