@@ -390,7 +390,7 @@ class _BakeScene:
         render.engine = "CYCLES"
         render.resolution_percentage = 100
         render.use_persistent_data = True  # the sky model is computed once, not once per strip
-        render.filter_size = 0.01
+        scene.cycles.filter_width = 0.01  # Cycles' pixel filter (render.filter_size is not Cycles')
         render.use_compositing = render.use_sequencer = False
         render.film_transparent = False
         render.image_settings.file_format = "OPEN_EXR"
