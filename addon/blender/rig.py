@@ -32,6 +32,7 @@ import numpy as np
 from mathutils import Matrix
 
 from ..core.color import luminance
+from ..core.color_nodes import grading_key
 from ..core.mapping import (following_turn, rig_local_direction, rig_lookup_matrix, rotation_euler_degrees,
                             same_direction_map)
 from ..core.probe import ProbeError
@@ -129,7 +130,8 @@ def build_rig(scene, collection, world, hdri, light_set):
         else:
             _drive(lamp.data, "energy", None, energy, {"strength": strength, "intensity": _own(rig, INTENSITY)})
     rig[IMAGE_KEY] = hdri.image
-    rig[RIG_KEY] = json.dumps({"image": _image_signature(hdri.image), "weight": hdri.strength / bg_strength,
+    rig[RIG_KEY] = json.dumps({"image": _image_signature(hdri.image), "grading": grading_key(hdri.grading),
+                               "weight": hdri.strength / bg_strength,
                                "turns": [_turn_record(turn) for _, turn in plan.followed],
                                "fixed_matrix": plan.fixed_matrix.tolist(),
                                "fixed_stages": [stage.node.name for stage in plan.fixed],
@@ -351,6 +353,9 @@ def _stage_problem(rig, record, world, hdri, plan, lamps):
     """Why the rig no longer follows ``hdri`` of ``world`` as they are now ("" when it does)."""
     if hdri.image != rig.get(IMAGE_KEY) or _image_signature(hdri.image) != record["image"]:
         return f"Image '{hdri.image.name}' has changed since these lights were made"
+    if grading_key(hdri.grading) != record.get("grading", grading_key(())):
+        return (f"The colour nodes between Image '{hdri.image.name}' and its Background have changed since these "
+                "lights were made")
     if plan.offset_node is None:
         return f"The Mapping node '{OFFSET_NODE}' (the Rotation Offset) is no longer at the world side of the HDRI"
     stage_empties = _stage_empties(rig)
@@ -630,12 +635,17 @@ def _turn_record(turn):
 
 
 def _image_signature(image):
-    """What tells a changed image apart: its source, file (and the file's size and time) and size."""
-    signature = [image.source, image.filepath, list(image.size), image.packed_file is not None]
+    """What tells a changed image apart without loading its pixels (image.size would, 1 s for an 8K EXR):
+    its source and file, the file's size and time or the packed file's size, a generated image's size."""
+    signature = [image.source, image.filepath, image.packed_file is not None]
     path = bpy.path.abspath(image.filepath, library=image.library)
-    if image.source == "FILE" and image.packed_file is None and os.path.isfile(path):
+    if image.packed_file is not None:
+        signature.append(image.packed_file.size)
+    elif image.source == "FILE" and os.path.isfile(path):
         stat = os.stat(path)
         signature += [stat.st_size, stat.st_mtime_ns]
+    if image.source == "GENERATED":
+        signature += [image.generated_width, image.generated_height]
     return signature
 
 

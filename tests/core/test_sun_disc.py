@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from addon.core.pipeline import world_lights
+from addon.core.pipeline import derive_world, world_lights
 from addon.core.probe import ProbeError
 from addon.core.sphere import direction_from_angles, row_solid_angles
 from addon.core.sun_disc import add_point_light, sky_sun_direction, window_centroid, window_irradiance
@@ -85,7 +85,8 @@ def test_pipeline_adds_a_point_light_in_the_map_frame():
     radiance = np.full((32, 64, 3), 0.01, np.float32)
     quarter = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     sun = np.array([math.cos(0.3), 0.0, math.sin(0.3)])
-    made = world_lights([MapSource(radiance, 1.0, quarter)], 1, "median-cut", point_lights=[(sun, (5.0, 5.0, 5.0))])
+    made = world_lights(derive_world([MapSource(radiance, 1.0, quarter)], point_lights=[(sun, (5.0, 5.0, 5.0))]), 1,
+                        "median-cut")
     [light] = made.light_set.lights
     background = _energy(radiance)[0]
     assert light.rgb[0] == pytest.approx(5.0 + background, rel=1e-4)

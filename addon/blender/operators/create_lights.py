@@ -5,9 +5,10 @@ import time
 import bpy
 
 from ...core.color import luminance
+from ...core.color_nodes import graded_radiance
 from ...core.light_formats import require_blender_suns_hold
 from ...core.light_list import light_list_document
-from ...core.pipeline import world_lights
+from ...core.pipeline import derive_world, world_lights
 from ...core.probe import ProbeError
 from ...core.world_mix import MapSource
 from ..lamps import constellation_lamps, constellation_world, create_constellation
@@ -16,8 +17,9 @@ from ..properties import LIGHT_OPTION_NAMES, light_options
 from ..render_settings import set_constellation_render_settings, uses_light_tree
 from ..rig import build_rig, followable_hdri, release_rotation_offset, remove_rig
 from ..shared_world import check_world_edits, release_world
+from ..world_cache import world_pixels
 from ..world_bake import BakeSettings, bake_steps
-from ..world_probe import NotAnHdriChain, WorldProbe, branches_note, find_world_probe, read_world_image
+from ..world_probe import NotAnHdriChain, WorldProbe, branches_note, find_world_probe
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
 
@@ -118,14 +120,9 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
                 return self.baked_world_lights(context, progress)
             check_world_edits(context.scene, probe, self.hide_world_lighting, self.keep_glossy, followable_hdri(probe))
             progress.update(0.05)
-            pixels = {hdri.image: None for hdri in probe.hdris}  # each image read once, however often it is used
-            for image in pixels:
-                pixels[image] = read_world_image(image)
+            pixels, derived = world_pixels(probe, _graded)
             progress.update(0.5)
-            sources = [MapSource(pixels[hdri.image].radiance, hdri.strength, hdri.lookup_matrix,
-                                 hdri.texture.interpolation) for hdri in probe.hdris]
-            made = world_lights(sources, self.count, self.method, self.horizon_split, probe.constant_rgb,
-                                irradiance_key=_irradiance_key(probe, pixels))
+            made = world_lights(derived, self.count, self.method, self.horizon_split)
             return probe, pixels, made
         finally:
             progress.end()
@@ -143,9 +140,8 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             except StopIteration as finished:
                 baked = finished.value
                 break
-        made = world_lights([MapSource(baked.radiance, 1.0)], self.count, self.method, self.horizon_split,
-                            irradiance_key=baked.key, point_lights=baked.point_lights)
-        return probe, baked, made
+        derived = derive_world([MapSource(baked.radiance, 1.0)], point_lights=baked.point_lights)
+        return probe, baked, world_lights(derived, self.count, self.method, self.horizon_split)
 
     def replace_lamps(self, scene, probe, made, document):
         """The new constellation in place of the last one, with its render settings, rig and world
@@ -197,6 +193,18 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
                               f"irradiance error rms {quality['rms']:.2%}, max {quality['max']:.2%}")
 
 
+def _graded(hdri, pixels):
+    """The radiance ``hdri`` lights with: its image's, through the colour nodes on the way to its Background."""
+    if not hdri.grading:
+        return pixels.radiance
+    return graded_radiance(pixels.radiance, hdri.grading, f"Image {_named(hdri)}")
+
+
+def _grading_record(hdri):
+    """The light list's account of the colour nodes applied to ``hdri``'s pixels, the texture's first."""
+    return [{"node": operation.node, **operation.parameters()} for operation in hdri.grading]
+
+
 def _light_list(probe, pixels, made, options):
     """The light-list document of a run: its source is the image whose grid the map has; a mix
     lists every image under blender.sources, a Light Path split under blender.light_path. The
@@ -209,11 +217,14 @@ def _light_list(probe, pixels, made, options):
                "lookup_matrix": world_map.lookup_matrix.tolist(), "shadow_softness": options.shadow_softness,
                "angle_scale": options.angle_scale,
                "options": {name: getattr(options, name) for name in LIGHT_OPTION_NAMES}}
+    if main.grading:
+        blender["grading"] = _grading_record(main)
     if len(probe.hdris) > 1 or any(probe.constant_rgb):
         blender["sources"] = [{"image": hdri.image.name, "path": pixels[hdri.image].source_path,
                                "sha256": pixels[hdri.image].sha256, "weight": hdri.strength,
                                "lookup_matrix": hdri.lookup_matrix.tolist(),
-                               "interpolation": hdri.texture.interpolation} for hdri in probe.hdris]
+                               "interpolation": hdri.texture.interpolation, "grading": _grading_record(hdri)}
+                              for hdri in probe.hdris]
         blender["uniform_rgb"] = list(probe.constant_rgb)
     if probe.branches:
         blender["light_path"] = list(probe.branches)
@@ -251,24 +262,24 @@ def _needs_bake(world):
     return False
 
 
-def _irradiance_key(probe, pixels):
-    """Names the world map's pixels for the irradiance cache: every image, weight, lookup and interpolation."""
-    parts = [f"{pixels[hdri.image].sha256}:{pixels[hdri.image].radiance.shape}:{hdri.strength!r}:"
-             f"{hdri.lookup_matrix.tobytes().hex()}:{hdri.texture.interpolation}" for hdri in probe.hdris]
-    return "|".join(parts + [repr(probe.constant_rgb)])
-
-
 def _describe(probe):
-    """'sky.exr', or 'sky.exr' x 0.5 + 'sun.hdr' x 0.5 + a uniform colour; and the Light Path branches taken."""
+    """'sky.exr', or 'sky.exr' x 0.5 + 'sun.hdr' x 0.5 + a uniform colour, each image with the colour nodes it
+    goes through ('sky.exr' through 'Gamma'); and the Light Path branches taken."""
     if not probe.hdris:
         return f"a bake of world '{probe.world.name}'"
     if len(probe.hdris) == 1 and not any(probe.constant_rgb):
-        what = f"'{probe.hdris[0].image.name}'"
+        what = _named(probe.hdris[0])
     else:
-        what = " + ".join([f"'{hdri.image.name}' x {hdri.strength:.3g}" for hdri in probe.hdris]
+        what = " + ".join([f"{_named(hdri)} x {hdri.strength:.3g}" for hdri in probe.hdris]
                           + ([f"a uniform colour ({', '.join(f'{c:.3g}' for c in probe.constant_rgb)})"]
                              if any(probe.constant_rgb) else []))
     return what + branches_note(probe.branches)
+
+
+def _named(hdri):
+    """"'sky.exr'", or "'sky.exr' through 'Gamma', 'Mix'" for an image through colour nodes."""
+    nodes = ", ".join(f"'{operation.node}'" for operation in hdri.grading)
+    return f"'{hdri.image.name}'" + (f" through {nodes}" if nodes else "")
 
 
 class _Progress:
