@@ -1,6 +1,6 @@
 """How close the lamps of a baked world come to the world itself, in Cycles, on a diffuse scene.
 
-    .venv/bin/python benchmarks/any_world.py                       # sky (sun at 20 degrees) and gradient
+    .venv/bin/python benchmarks/any_world.py                       # sky (sun at 20 degrees), gradient, graded
     .venv/bin/python benchmarks/any_world.py --samples 512 --size 240 180 --count 64
     .venv/bin/python benchmarks/any_world.py --engine EEVEE --samples 64
 
@@ -8,9 +8,11 @@ For each world, Cycles (or EEVEE) renders a diffuse scene built here (a ground p
 thin pole for long shadows; albedo 0.8, direct and indirect light) lit by the world itself and by
 Create Lights' lamps (Hide World Lighting on). Against the world's render it prints, over the pixels
 that see a surface: the lamp render's mean relative to the world's, and the per-pixel L1 relative to
-the world's mean (what shows a misplaced sun's shadows). Each world's bake (the map with its sun
-added) is then put into an Environment Texture as a plain HDRI of the same content and measured the
-same way, and so is a second render of the world with another seed: the noise floor of the L1.
+the world's mean (what shows a misplaced sun's shadows). The worlds: a Sky Texture, a gradient, and
+forest.exr through a Hue/Saturation/Value node (which Create Lights grades on the image's pixels).
+Each world's bake (the map with its sun added) is then put into an Environment Texture as a plain
+HDRI of the same content and measured the same way, and so is a second render of the world with
+another seed: the noise floor of the L1.
 """
 
 import argparse
@@ -77,6 +79,20 @@ def gradient_world():
     tree.links.new(separate.outputs["Z"], half.inputs[0])
     tree.links.new(half.outputs[0], ramp.inputs["Fac"])
     tree.links.new(ramp.outputs["Color"], tree.nodes["Background"].inputs["Color"])
+    return world
+
+
+def graded_world():
+    """Blender's bundled forest.exr through a Hue/Saturation/Value node (saturation 1.4, value 1.3)."""
+    world = new_world("Graded")
+    tree = world.node_tree
+    texture = tree.nodes.new("ShaderNodeTexEnvironment")
+    texture.image = bpy.data.images.load(os.path.join(
+        bpy.utils.system_resource("DATAFILES", path="studiolights/world"), "forest.exr"))
+    grade = tree.nodes.new("ShaderNodeHueSaturation")
+    grade.inputs["Saturation"].default_value, grade.inputs["Value"].default_value = 1.4, 1.3
+    tree.links.new(texture.outputs["Color"], grade.inputs["Color"])
+    tree.links.new(grade.outputs["Color"], tree.nodes["Background"].inputs["Color"])
     return world
 
 
@@ -158,7 +174,8 @@ def main():
           f"{options.samples} samples, {options.count} lamps, load {os.getloadavg()[0]:.1f}", flush=True)
     with tempfile.TemporaryDirectory(prefix="any_world_") as folder:  # the renders, gone afterwards
         worlds = (("sky", f"sky, sun at {options.elevation:g} deg", lambda: sky_world(options.elevation)),
-                  ("gradient", "gradient (Color Ramp)", gradient_world))
+                  ("gradient", "gradient (Color Ramp)", gradient_world),
+                  ("graded", "forest.exr through HSV", graded_world))
         for tag, label, make in worlds:
             scene = build_scene(options.size, options.samples, options.engine)
             world = make()
