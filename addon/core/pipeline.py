@@ -7,7 +7,7 @@ lights' irradiance error, and describe them as a light-list document.
 
 import os
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from .mapping import rotation_euler_degrees
 from .probe import prepare_radiance
 from .probe_file import file_sha256, read_probe_pixels
 from .sphere import euler_xyz_matrix
+from .sun_disc import add_point_light
 from .world_mix import MapSource, WorldMap, mix_world_maps
 
 
@@ -56,9 +57,15 @@ class DerivedWorld:
         return self.world_map.radiance.nbytes + kept
 
 
-def derive_world(sources, constant_rgb=(0.0, 0.0, 0.0), keep=False):
-    """The DerivedWorld of ``sources`` (world_mix.MapSource) mixed with a uniform ``constant_rgb``."""
-    return DerivedWorld(mix_world_maps(sources, constant_rgb), keep)
+def derive_world(sources, constant_rgb=(0.0, 0.0, 0.0), keep=False, point_lights=()):
+    """The DerivedWorld of ``sources`` (world_mix.MapSource) mixed with a uniform ``constant_rgb``;
+    ``point_lights``, pairs of a world direction and an irradiance RGB, are added to the map
+    (sun_disc.add_point_light: a sky's sun disc, too small for its pixels)."""
+    world = mix_world_maps(sources, constant_rgb)
+    for direction, irradiance_rgb in point_lights:
+        world = replace(world, radiance=add_point_light(world.radiance, world.lookup_matrix @ np.asarray(direction),
+                                                        np.asarray(irradiance_rgb) / world.strength_scale))
+    return DerivedWorld(world, keep)
 
 
 def world_lights(world, count, method, horizon_split=False, strength=1.0, rotation_euler_deg=None):
