@@ -14,6 +14,7 @@ from ..blender.lamps import constellation_document
 from ..core.output_file import replacing
 from ..core.probe import ProbeError
 from ..core.probe_file import native_output_silenced
+from .world_bake import world_state_key
 from .world_probe import NotAnHdriChain, find_world_probe, read_file_image
 
 
@@ -43,7 +44,7 @@ def check_world(scene, probe, rotation_deg):
     try:
         find_world_probe(scene.world)
     except NotAnHdriChain:
-        pass  # the operator bakes such a world
+        world_state_key(scene.world)  # a world the operator bakes: what its bake would refuse, refused now
 
 
 def read_image_file(path):
