@@ -29,19 +29,24 @@ def refused(capsys, argv):
 
 @pytest.fixture
 def worlds_blend(tmp_path):
-    """A .blend holding two worlds: 'Grey' (a fixed colour) and 'Ramp' (a gradient by a Color Ramp)."""
+    """A .blend holding three worlds: 'Grey' (a fixed colour), 'Ramp' (a gradient) and 'Window' (a colour by
+    the camera's window coordinates, which no distant light reproduces)."""
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     grey = bpy.data.worlds.new("Grey")
     ramp = bpy.data.worlds.new("Ramp")
-    for world in (grey, ramp):
+    window = bpy.data.worlds.new("Window")
+    for world in (grey, ramp, window):
         if bpy.app.version < (5, 0, 0):
             world.use_nodes = True
     grey.node_tree.nodes["Background"].inputs["Color"].default_value = (0.5, 0.5, 0.5, 1.0)
     tree = ramp.node_tree
     gradient = tree.nodes.new("ShaderNodeTexGradient")
     tree.links.new(gradient.outputs["Color"], tree.nodes["Background"].inputs["Color"])
+    tree = window.node_tree
+    coordinates = tree.nodes.new("ShaderNodeTexCoord")
+    tree.links.new(coordinates.outputs["Window"], tree.nodes["Background"].inputs["Color"])
     path = tmp_path / "worlds.blend"
-    bpy.data.libraries.write(str(path), {grey, ramp}, fake_user=True)
+    bpy.data.libraries.write(str(path), {grey, ramp, window}, fake_user=True)
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     return path
 
@@ -77,14 +82,19 @@ def test_worlds_are_checked_and_follow_the_hdris(worlds_blend, tmp_path, capsys)
 
 
 @pytest.mark.parametrize("world, message", [
-    ("{blend}:Sky", "--world: {blend} has no world 'Sky'; it has 'Grey', 'Ramp'"),
+    ("{blend}:Sky", "--world: {blend} has no world 'Sky'; it has 'Grey', 'Ramp', 'Window'"),
+    ("{blend}:Window", "--world: {blend}:Window: 'Texture Coordinate' (Texture Coordinate Window) depends on the "
+                       "camera or the surface, which distant suns cannot reproduce; light the world without it"),
     ("{blend}", "--world: {blend} is not FILE.blend:WORLD (a .blend file, a colon and a world's name)"),
     ("{missing}:Grey", "--world: no such file: {missing}"),
 ])
 def test_a_bad_world_is_refused_in_one_line(worlds_blend, tmp_path, capsys, world, message):
     fields = {"blend": worlds_blend, "missing": tmp_path / "missing.blend"}
     line = refused(capsys, ["--world", world.format(**fields), "--scene", SCENE, "--out", str(tmp_path / "out")])
-    assert line.replace("'Ramp', 'Grey'", "'Grey', 'Ramp'") == message.format(**fields)
+    named = line.partition("; it has ")
+    if named[1]:  # the .blend's worlds in any order
+        line = named[0] + named[1] + ", ".join(sorted(named[2].split(", ")))
+    assert line == message.format(**fields)
 
 
 def test_a_world_given_twice_and_a_rotation_with_worlds_are_refused(worlds_blend, tmp_path, capsys):
