@@ -274,6 +274,7 @@ def test_a_refused_cache_is_one_line_for_that_probe_or_render(cache_home, tmp_pa
 
     distributed = pytest.importorskip("distributed")
     from addon.comparison import distributed as on_cluster
+    from addon.comparison.model import Variant
 
     def no_render_process():
         raise AssertionError("a render process was started")
@@ -281,7 +282,8 @@ def test_a_refused_cache_is_one_line_for_that_probe_or_render(cache_home, tmp_pa
     monkeypatch.setattr(distributed, "get_worker", lambda: type("Worker", (), {"address": "tcp://worker:1"}))
     monkeypatch.setattr(on_cluster, "render_process", no_render_process)
     scene = b"a .blend"
-    job = {"scene": ("scene.blend", hashlib.sha256(scene).hexdigest()), "probe": ("sun.exr", sha256), "threads": {}}
+    job = {"variant": Variant(path, "CYCLES", "world", None, 1), "probe": ("sun.exr", sha256), "threads": {},
+           "scene": ("scene.blend", hashlib.sha256(scene).hexdigest())}
     assert on_cluster.render_task(job, scene, data) == {
         "fields": {}, "exr": None, "lights": None, "failure": why,
         "cluster": {"worker": "tcp://worker:1", "host": socket.gethostname(), "threads": 0}}

@@ -141,6 +141,6 @@ def test_one_render_takes_a_world_probe(worlds_blend, tmp_path):
     exrs = list((tmp_path / "one" / "renders" / "worlds-Grey").glob("cycles-world-s0004.exr"))
     assert len(exrs) == 1
     pixels = scene_render.read_image_file(str(exrs[0]))[:, :, :3]
-    assert np.allclose(pixels[:, :, 0], pixels[:, :, 1], atol=1e-6) and np.allclose(pixels[:, :, 0], pixels[:, :, 2],
-                                                                                       atol=1e-6)
+    assert np.allclose(pixels[:, :, 0], pixels[:, :, 1], atol=1e-6)
+    assert np.allclose(pixels[:, :, 0], pixels[:, :, 2], atol=1e-6)
     assert np.max(pixels) == pytest.approx(0.35, rel=0.02)
