@@ -275,8 +275,9 @@ def test_the_page_shows_every_image_table_and_failure_in_chromium(second_run, tm
     assert report["emptyCells"] == 0
     assert any("Is a directory" in text for text in report["failures"])
     # world and two kinds of lamps: whole and trimmed error against N and against time, render time against
-    # N; the two kinds' irradiance error, RMS and max, against N
-    assert report["plots"] == (12 + 3 + 4) * len(document["probes"])
+    # N; the two kinds' irradiance error, RMS and max, against N, and the probe's SH9 level line
+    assert all(p["sh9_irradiance_error"] for p in document["probes"])
+    assert report["plots"] == (12 + 3 + 4 + 1) * len(document["probes"])
 
 
 def test_an_unreadable_results_file_is_refused_not_overwritten(small_probes, tmp_path):

@@ -214,7 +214,7 @@ def test_region_lights_default_to_the_image_frame_and_strength_one():
 def test_unknown_method_is_refused_by_name():
     with pytest.raises(ValueError) as error:
         extract_lights(np.ones((2, 4, 3), np.float32), 2, method="k-means")
-    assert str(error.value) == "unknown method 'k-means'; choose from median-cut, variance"
+    assert str(error.value) == "unknown method 'k-means'; choose from median-cut, variance, fit"
 
 
 def test_count_outside_the_pixel_range_is_refused():
