@@ -39,14 +39,14 @@ from ..core.probe import ProbeError
 from ..core.sphere import aim_quaternion, cone_mean_cosine, euler_matrix
 from .lamps import (LAMP_KEY, OWNER_KEY, constellation_document, constellation_lamps, constellation_objects,
                     constellation_world, find_constellation, world_constellations)
-from .world_bake import BakeSettings, world_state_key
+from .world_bake import RIG_NODE_KEY, BakeSettings, followed_chain, world_state_key
 from .world_probe import NotAnHdriChain, ValueHolder, find_world_probe
 
 RIG_NAME = "Median Cut Lights Rig"
 RIG_KEY = "median_cut_lights_rig"  # on the top Empty: JSON of what the rig was made to follow
 IMAGE_KEY = "median_cut_lights_image"  # on the top Empty: the image the lamps were made from
 STAGE_KEY = "median_cut_lights_stage"  # on the Empties under it: their place in the chain, outermost 0
-OWNED_NODE_KEY = "median_cut_lights_node"  # on world nodes the rig added: "offset" or "coordinates"
+OWNED_NODE_KEY = RIG_NODE_KEY  # on world nodes the rig added: "offset" or "coordinates"
 MADE_ANIMATION_KEY = "median_cut_lights_made_animation_data"  # on the offset node: it gave its tree AnimData
 OFFSET_NODE = "Median Cut Lights Rotation Offset"
 LAMPS_GONE = ("Every lamp of these Median Cut Lights has been deleted: click Update Lights to make them again, "
@@ -91,8 +91,8 @@ class _Plan:
 
 def build_rig(scene, collection, world, hdri, light_set):
     """Hang the lamps just made from ``light_set`` from a new rig that follows ``hdri`` (a
-    world_probe.WorldHdri, the one HDRI lighting ``world``); a previous rig is replaced and its
-    controls are kept."""
+    world_probe.WorldHdri, the one HDRI lighting ``world``, or a world_bake.FollowedChain of a baked
+    world, whose image is None); a previous rig is replaced and its controls are kept."""
     previous = find_rig(collection)
     controls = {name: float(previous[name]) if previous is not None and name in previous else spec["default"]
                 for name, spec in CONTROLS.items() if name != ROTATION_OFFSET}
@@ -129,8 +129,10 @@ def build_rig(scene, collection, world, hdri, light_set):
                    {"strength": strength, "intensity": _own(rig, INTENSITY), "softness": _own(rig, SOFTNESS)})
         else:
             _drive(lamp.data, "energy", None, energy, {"strength": strength, "intensity": _own(rig, INTENSITY)})
-    rig[IMAGE_KEY] = hdri.image
-    rig[RIG_KEY] = json.dumps({"image": _image_signature(hdri.image), "grading": grading_key(hdri.grading),
+    if hdri.image is not None:
+        rig[IMAGE_KEY] = hdri.image
+    rig[RIG_KEY] = json.dumps({"image": _image_signature(hdri.image) if hdri.image is not None else None,
+                               "baked": hdri.image is None, "grading": grading_key(hdri.grading),
                                "weight": hdri.strength / bg_strength,
                                "turns": [_turn_record(turn) for _, turn in plan.followed],
                                "fixed_matrix": plan.fixed_matrix.tolist(),
@@ -251,6 +253,12 @@ def _world_problem(scene, rig, record):
         now = f"'{scene.world.name}'" if scene.world is not None else "none"
         return f"The scene's world is now {now}; these lights follow '{world.name}'"
     gone = _gone_node_problem(world, record)
+    if record.get("baked"):
+        chain = followed_chain(world)
+        if gone or chain is None:
+            return gone or (f"World '{world.name}' no longer takes its direction through one chain of Mapping "
+                            "nodes into one Background: click Update Lights")
+        return _stage_problem(rig, record, world, chain, _plan(chain), constellation_lamps(rig[OWNER_KEY]))
     try:
         probe = find_world_probe(world)
     except NotAnHdriChain as error:
@@ -285,6 +293,12 @@ def baked_world_problem(scene):
     if state != bake["state"]:
         return f"World '{world.name}' has changed since it was baked: click Update Lights to bake it again"
     return ""
+
+
+def followed_source(probe):
+    """What a rig follows in a world_probe.WorldProbe: its one HDRI (followable_hdri), or for a baked
+    world (no HDRIs) its world_bake.FollowedChain; None where there is neither."""
+    return followable_hdri(probe) if probe.hdris else followed_chain(probe.world)
 
 
 def followable_hdri(probe):
@@ -350,8 +364,9 @@ def _plan(hdri):
 
 
 def _stage_problem(rig, record, world, hdri, plan, lamps):
-    """Why the rig no longer follows ``hdri`` of ``world`` as they are now ("" when it does)."""
-    if hdri.image != rig.get(IMAGE_KEY) or _image_signature(hdri.image) != record["image"]:
+    """Why the rig no longer follows ``hdri`` of ``world`` as they are now ("" when it does); a baked
+    world's other inputs are checked by baked_world_problem."""
+    if hdri.image is not None and (hdri.image != rig.get(IMAGE_KEY) or _image_signature(hdri.image) != record["image"]):
         return f"Image '{hdri.image.name}' has changed since these lights were made"
     if grading_key(hdri.grading) != record.get("grading", grading_key(())):
         return (f"The colour nodes between Image '{hdri.image.name}' and its Background have changed since these "

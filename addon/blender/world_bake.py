@@ -19,6 +19,7 @@ cached by the state of the lighting branch (every node's type, settings, input v
 and the bake settings, so a rerun on an unchanged world does not bake again.
 """
 
+import functools
 import hashlib
 import math
 import os
@@ -30,10 +31,12 @@ from dataclasses import dataclass, replace
 import bpy
 import numpy as np
 
+from ..core.mapping import rotation_comes_first, rotation_part
 from ..core.probe import ProbeError
 from ..core.sphere import row_solid_angles
 from ..core.sun_disc import sky_sun_direction, window_irradiance
-from .world_probe import DIFFUSE_RAY, _diffuse_ray_value, _lookup_stages, _source, read_file_image
+from .world_probe import (DIFFUSE_RAY, ValueHolder, _constant, _constant_holder, _diffuse_ray_value, _lookup_stages,
+                          _source, read_file_image)
 from .world_visibility import added_node_names
 
 NAME = "Median Cut Lights Bake"  # the temporary scene, camera and world copies
@@ -41,6 +44,7 @@ DISC_SKY_TYPES = frozenset({"NISHITA", "SINGLE_SCATTERING", "MULTIPLE_SCATTERING
 SUN_PIXELS = 48  # pixels across the sun disc in its window: within 0.1 % of a Cycles render of a plane facing it
 SUN_WINDOW = 4.0  # the window's width in sun diameters
 CACHE_SIZE = 4  # bakes kept
+RIG_NODE_KEY = "median_cut_lights_node"  # on world nodes a rig added: "offset" (its Rotation Offset) or "coordinates"
 # What a distant light cannot reproduce, by node type: the outputs refused (None: all) and why.
 POSITIONAL = {
     "TEX_COORD": ({"Window", "Camera", "UV"}, "depends on the camera or the surface"),
@@ -111,6 +115,29 @@ class _SunPlace:
     sun_size: float
 
 
+@dataclass(frozen=True)
+class FollowedChain:
+    """The one chain of Mapping nodes through which the world direction enters every texture of a baked
+    lighting branch, and the one Background whose strength scales it all: what a rig follows, in the shape
+    of a world_probe.WorldHdri. The bake is made with the chain's rotations zeroed and the strength 1, so
+    it holds for every rotation and strength, and the lamps are found through ``lookup_matrix``."""
+
+    background: object
+    lookup_matrix: np.ndarray  # the chain's rotation: world direction -> the bake's direction
+    strength: float
+    strength_holder: ValueHolder
+    stages: tuple  # the Mapping nodes' LookupStages, the textures' side first
+    direction_input: object  # the socket the world direction enters the chain through
+    image: object = None  # no image: the rig checks the bake's state instead
+    grading: tuple = ()
+
+    @property
+    def followed_sockets(self):
+        """The sockets holding what the rig follows (every stage's rotation, the strength)."""
+        return [holder.struct for stage in self.stages for holder in stage.rotation_holders[:1]] + [
+            self.strength_holder.struct]
+
+
 _cache = {}  # key -> BakedWorld, the latest last
 
 
@@ -134,7 +161,7 @@ def bake_steps(world, settings=BakeSettings()):
     suns = [_SunPlace(sky.name, sky.id_data, _world_sun_direction(sky, groups), sky.sun_size)
             for sky, groups in disc_skies(world)]  # read before any render: that rebuilds the nodes' sockets
     renders = settings.strips + 2 * len(suns)
-    with _BakeScene(world, settings) as bake:
+    with _BakeScene(world, settings, followed_chain(world)) as bake:
         strips = []
         for index in range(settings.strips):
             strips.append(bake.strip(index))
@@ -157,12 +184,20 @@ def world_state_key(world, settings=BakeSettings()):
     """sha256 of ``settings`` and every node of the world's lighting branch: type, settings, input values
     and what feeds each input (refusing what distant suns cannot light, naming the node)."""
     digest = hashlib.sha256(repr(settings).encode())
+    chain = followed_chain(world)
+    followed = {socket.as_pointer() for socket in chain.followed_sockets} if chain is not None else set()
     for node, groups in lighting_nodes(world):
+        if node.get(RIG_NODE_KEY) == "offset":  # the rig's own turn, followed by it
+            continue
         digest.update(repr((node.bl_idname, node.name, [group.name for group in groups], _rna_state(node, 3))).encode())
         for socket in node.inputs:
             source = _source(socket, groups)
+            while source.node is not None and source.node.get(RIG_NODE_KEY) == "offset":
+                source = _source(source.node.inputs["Vector"], source.groups)
             fed_by = (source.node.name, source.socket.identifier) if source.node is not None else None
             value = getattr(source.socket, "default_value", None) if fed_by is None else None
+            if source.socket.as_pointer() in followed:
+                value = "followed by the rig"
             digest.update(repr((socket.identifier, fed_by, _plain(value))).encode())
     return digest.hexdigest()
 
@@ -198,6 +233,68 @@ def lighting_nodes(world):
             inputs = [node.inputs[0]] + _taken_shaders(node, source.groups)
         pending.extend((socket, source.groups) for socket in reversed(inputs))
     return found
+
+
+def followed_chain(world):
+    """The FollowedChain of ``world``'s lighting branch, or None where there is none: where a Mix or Add
+    Shader mixes several shaders, several Backgrounds light it, its strength is not a fixed value, a
+    texture takes the direction otherwise than through one and the same chain of Mapping nodes (a disc
+    Sky Texture has no Vector input), the direction reaches any other node, or the chain's scales or
+    translations would not let its rotation be taken out of the bake (core.mapping.rotation_comes_first)."""
+    try:
+        nodes = lighting_nodes(world)
+    except ProbeError:
+        return None
+    shaders = [(node, groups) for node, groups in nodes if any(output.type == "SHADER" for output in node.outputs)]
+    backgrounds = [(node, groups) for node, groups in shaders if node.type == "BACKGROUND"]
+    if len(backgrounds) != 1 or any(node.type != "BACKGROUND" and not (
+            node.type == "MIX_SHADER" and len(_taken_shaders(node, groups)) == 1) for node, groups in shaders):
+        return None
+    background, background_groups = backgrounds[0]
+    label = f"Background '{background.name}' Strength"
+    try:
+        strength = _constant(background.inputs["Strength"], background_groups, label)
+        holder = _constant_holder(background.inputs["Strength"], background_groups, label)
+    except ProbeError:
+        return None
+    chains = []
+    for texture, groups in nodes:
+        if not texture.type.startswith("TEX_") or texture.type == "TEX_COORD":
+            continue
+        vector = texture.inputs.get("Vector")
+        if vector is None or not vector.enabled:
+            return None
+        try:
+            stages, direction_input = _lookup_stages(texture, groups)
+        except ProbeError:
+            return None
+        if len(stages) < 2 or not np.allclose(stages[0].matrix, np.eye(3), rtol=0.0, atol=1e-12):
+            return None
+        chains.append((stages[1:], direction_input))
+    if not chains:
+        return None
+    stages, direction_input = chains[0]
+    names = [stage.node.as_pointer() for stage in stages]
+    if any([stage.node.as_pointer() for stage in other] != names or entry != direction_input
+           for other, entry in chains):
+        return None
+    feeds = {outer.node.as_pointer(): inner.node.inputs["Vector"] for inner, outer in zip(stages, stages[1:])}
+    for node, groups in nodes:
+        for socket in node.inputs:
+            source = _source(socket, groups).node
+            if source is None:
+                continue
+            if source.type == "TEX_COORD" and socket != direction_input:
+                return None
+            if source.as_pointer() in feeds and socket != feeds[source.as_pointer()]:
+                return None
+    if any(stage.node.inputs["Location"].is_linked for stage in stages) or not rotation_comes_first(
+            [(stage.vector_type, tuple(stage.node.inputs["Location"].default_value), stage.scale)
+             for stage in stages]):
+        return None
+    lookup = rotation_part(functools.reduce(np.matmul, [stage.matrix for stage in stages]))
+    return FollowedChain(background, lookup, float(strength), ValueHolder(holder, "default_value"), tuple(stages),
+                         direction_input)
 
 
 def disc_skies(world):
@@ -274,8 +371,8 @@ def _plain(value):
 class _BakeScene:
     """The temporary scene, camera and world copies of a bake, and its folder; all gone on exit."""
 
-    def __init__(self, world, settings):
-        self.world, self.settings = world, settings
+    def __init__(self, world, settings, chain=None):
+        self.world, self.settings, self.chain = world, settings, chain
 
     def __enter__(self):
         self.folder = tempfile.mkdtemp(prefix="median_cut_lights_bake_")
@@ -372,6 +469,16 @@ class _BakeScene:
                     node.node_tree = groups[original]
             _replace_light_paths(tree)
         _look_through_hide_world(copy.node_tree, added_node_names(self.world))
+        if self.chain is not None:  # baked as the rig's neutral: no turn, strength 1
+            for socket in self.chain.followed_sockets:
+                tree = socket.id_data
+                node = (copy.node_tree if tree == self.world.node_tree else groups[tree]).nodes[socket.node.name]
+                copied = next(other for other in (node.outputs if socket.is_output else node.inputs)
+                              if other.identifier == socket.identifier)
+                copied.driver_remove("default_value")
+                neutral = 1.0 if socket == self.chain.strength_holder.struct else 0.0
+                copied.default_value = (neutral if isinstance(copied.default_value, float)
+                                        else [neutral] * len(copied.default_value))
         return copy, groups
 
     def _copied_node(self, place):

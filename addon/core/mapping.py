@@ -183,3 +183,24 @@ def same_direction_map(a, b, tolerance=1e-4):
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     normalised = [m / np.cbrt(abs(np.linalg.det(m))) for m in (a, b)]
     return bool(np.allclose(normalised[0], normalised[1], rtol=0.0, atol=tolerance))
+
+
+def rotation_comes_first(stages):
+    """Whether a chain of lookup stages ((vector_type, location, scale), the texture's side first) does
+    the same as its rotations alone followed by the chain with every rotation zero, so that a world baked
+    with the rotations zeroed is the real one seen through the rotations: true where every scale is the
+    same number on all axes (a multiple of the identity commutes with any rotation) and nothing is
+    translated but by a POINT stage on the texture's side (translated after every rotation)."""
+    for place, (vector_type, location, scale) in enumerate(stages):
+        if not np.allclose(scale, scale[0], rtol=1e-6, atol=0.0) or scale[0] == 0.0:
+            return False
+        moves = vector_type in ("POINT", "TEXTURE") and np.any(np.asarray(location, np.float64) != 0.0)
+        if moves and not (place == 0 and vector_type == "POINT"):
+            return False
+    return True
+
+
+def rotation_part(matrix):
+    """The rotation R of a matrix c R (c any non-zero number, R orthonormal with determinant +1)."""
+    matrix = np.asarray(matrix, np.float64)
+    return matrix / np.cbrt(np.linalg.det(matrix))

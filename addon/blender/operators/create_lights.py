@@ -16,7 +16,7 @@ from ..lamps import constellation_lamps, constellation_world, create_constellati
 from ..preview import show_region_preview
 from ..properties import LIGHT_OPTION_NAMES, light_options
 from ..render_settings import set_constellation_render_settings, uses_light_tree
-from ..rig import build_rig, followable_hdri, release_rotation_offset, remove_rig
+from ..rig import build_rig, followable_hdri, followed_source, release_rotation_offset, remove_rig
 from ..shared_world import check_world_edits, release_world
 from ..world_cache import world_pixels
 from ..world_bake import BakeSettings, bake_steps
@@ -133,7 +133,8 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         from the bake cache), with its Sky Textures' suns as points of light."""
         world = context.scene.world
         probe = WorldProbe(world=world, hdris=())
-        check_world_edits(context.scene, probe, self.hide_world_lighting, self.keep_glossy, None)
+        chain = followed_source(probe)
+        check_world_edits(context.scene, probe, self.hide_world_lighting, self.keep_glossy, chain)
         steps = bake_steps(world, BakeSettings())
         while True:
             try:
@@ -141,7 +142,12 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
             except StopIteration as finished:
                 baked = finished.value
                 break
-        derived = derive_world([MapSource(baked.radiance, 1.0)], point_lights=baked.point_lights)
+        if chain is None:
+            derived = derive_world([MapSource(baked.radiance, 1.0)], point_lights=baked.point_lights)
+        else:  # baked unturned at strength 1 (world_bake.FollowedChain): seen through the chain, at its strength
+            derived = derive_world([MapSource(baked.radiance, chain.strength, chain.lookup_matrix)],
+                                   point_lights=[(direction, chain.strength * irradiance)
+                                                 for direction, irradiance in baked.point_lights])
         return probe, baked, world_lights(derived, self.count, self.method, self.horizon_split)
 
     def replace_lamps(self, scene, probe, made, document):
@@ -158,7 +164,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         budget = set_constellation_render_settings(scene, constellation_lamps(collection),
                                                    [light.strength for light in made.light_set.lights],
                                                    cycles_light_tree=light_tree)
-        followed = followable_hdri(probe)
+        followed = followed_source(probe)
         if followed is not None:
             build_rig(scene, collection, probe.world, followed, made.light_set)
         else:
@@ -177,7 +183,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
                 "one lamp cannot be split" if self.count == 1 else
                 f"the {METHODS[self.method].label} method places its lamps freely" if METHODS[self.method].fitted else
                 "the world's Mapping tilts its up axis, so the horizon is no row of the HDRI"))
-        if not probe.hdris:
+        if not probe.hdris and followed is None:
             self.report({"WARNING"}, "These lamps were made from a bake of the world: they do not follow its later "
                                      "changes; the panel says when it has changed, and Update Lights bakes it again")
         elif followed is None:
