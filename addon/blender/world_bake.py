@@ -239,8 +239,8 @@ def followed_chain(world):
     """The FollowedChain of ``world``'s lighting branch, or None where there is none: where a Mix or Add
     Shader mixes several shaders, several Backgrounds light it, its strength is not a fixed value, a
     texture takes the direction otherwise than through one and the same chain of Mapping nodes (a disc
-    Sky Texture has no Vector input), the direction reaches any other node, or the chain's scales or
-    translations would not let its rotation be taken out of the bake (core.mapping.rotation_comes_first)."""
+    Sky Texture has no Vector input), the direction reaches any other node, or the chain's scales would not
+    let its rotation be taken out of the bake (core.mapping.rotation_comes_first)."""
     try:
         nodes = lighting_nodes(world)
     except ProbeError:
@@ -288,9 +288,7 @@ def followed_chain(world):
                 return None
             if source.as_pointer() in feeds and socket != feeds[source.as_pointer()]:
                 return None
-    if any(stage.node.inputs["Location"].is_linked for stage in stages) or not rotation_comes_first(
-            [(stage.vector_type, tuple(stage.node.inputs["Location"].default_value), stage.scale)
-             for stage in stages]):
+    if not rotation_comes_first([stage.scale for stage in stages]):
         return None
     lookup = rotation_part(functools.reduce(np.matmul, [stage.matrix for stage in stages]))
     return FollowedChain(background, lookup, float(strength), ValueHolder(holder, "default_value"), tuple(stages),

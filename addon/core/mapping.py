@@ -185,19 +185,12 @@ def same_direction_map(a, b, tolerance=1e-4):
     return bool(np.allclose(normalised[0], normalised[1], rtol=0.0, atol=tolerance))
 
 
-def rotation_comes_first(stages):
-    """Whether a chain of lookup stages ((vector_type, location, scale), the texture's side first) does
-    the same as its rotations alone followed by the chain with every rotation zero, so that a world baked
-    with the rotations zeroed is the real one seen through the rotations: true where every scale is the
-    same number on all axes (a multiple of the identity commutes with any rotation) and nothing is
-    translated but by a POINT stage on the texture's side (translated after every rotation)."""
-    for place, (vector_type, location, scale) in enumerate(stages):
-        if not np.allclose(scale, scale[0], rtol=1e-6, atol=0.0) or scale[0] == 0.0:
-            return False
-        moves = vector_type in ("POINT", "TEXTURE") and np.any(np.asarray(location, np.float64) != 0.0)
-        if moves and not (place == 0 and vector_type == "POINT"):
-            return False
-    return True
+def rotation_comes_first(scales):
+    """Whether a chain of lookup stages with these ``scales`` ((x, y, z) each) does the same as its rotations
+    alone followed by the chain with every rotation zero, so that a world baked with the rotations zeroed is
+    the real one seen through the rotations: true where every scale is the same number on all axes (a
+    multiple of the identity commutes with any rotation; vector_transform_matrix refuses translations)."""
+    return all(scale[0] != 0.0 and np.allclose(scale, scale[0], rtol=1e-6, atol=0.0) for scale in scales)
 
 
 def rotation_part(matrix):

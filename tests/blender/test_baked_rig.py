@@ -13,7 +13,7 @@ from mathutils import Euler, Vector
 from addon.blender import world_bake
 from addon.blender.lamps import constellation_document, constellation_lamps, find_constellation
 from addon.blender.operators import create_lights
-from addon.blender.rig import baked_world_problem, rig_status
+from addon.blender.rig import ROTATION_OFFSET, baked_world_problem, find_rig, rig_status
 from addon.blender.world_bake import BakeSettings, world_state_key
 
 from .worlds import new_world
@@ -114,6 +114,13 @@ def test_doubled_strength_doubles_the_lamps_and_a_turn_makes_no_new_bake(empty_f
     assert bpy.ops.world.median_cut_lights(count=8) == {"FINISHED"}
     assert constellation_document(empty_file)["blender"]["bake"]["cached"]  # the rig's turn: no new bake
     np.testing.assert_allclose(lamp_state(empty_file)[1], doubled, rtol=1e-4)
+    rig = find_rig(find_constellation(empty_file))
+    before = lamp_state(empty_file)[0]
+    rig[ROTATION_OFFSET] = 0.7
+    rig.update_tag()
+    about_z = np.array(Euler((0.0, 0.0, 0.7), "XYZ").to_matrix())
+    np.testing.assert_allclose(lamp_state(empty_file)[0], before @ about_z.T, atol=1e-5)
+    assert world_state_key(world, TINY) == key and rig_status(empty_file).problem == ""
     texture.gradient_type = "QUADRATIC"  # any other input still asks for Update
     assert world_state_key(world, TINY) != key
     assert "has changed since it was baked" in baked_world_problem(empty_file)
@@ -140,7 +147,7 @@ def test_a_sky_behind_a_mapping_turns_its_sun_lamp(empty_file, sky_type):
 
 def test_no_rig_without_a_single_chain(empty_file):
     """A disc sky ignores its Vector input, and a second texture taking the direction unmapped is outside the
-    chain: no rig, and today's warning."""
+    chain: no rig."""
     world, _, sky, _ = mapped_world(empty_file, "ShaderNodeTexSky", sky_type=DISC_SKY)
     assert world_bake.followed_chain(world) is None
     world, mapping, texture, background = mapped_world(empty_file, "ShaderNodeTexGradient")

@@ -1,5 +1,7 @@
 """The Mapping node / texture mapping maths of addon.core.mapping."""
 
+import functools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -7,7 +9,7 @@ from hypothesis import strategies as st
 
 from addon.core.mapping import (
     VECTOR_TYPES, axis_mapping_matrix, following_turn, is_similarity, rig_local_direction, rig_lookup_matrix,
-    rotation_euler_degrees, same_direction_map, solid_angle_weights, vector_transform_matrix, world_radiance)
+    rotation_comes_first, rotation_euler_degrees, rotation_part, same_direction_map, solid_angle_weights, vector_transform_matrix, world_radiance)
 from addon.core.probe import ProbeError
 from addon.core.sphere import euler_xyz_matrix, row_solid_angles
 from tests.core import oracles
@@ -273,3 +275,61 @@ def test_same_direction_map_compares_in_double_precision_to_an_absolute_toleranc
     other[0, 1] = 10.00015
     assert not same_direction_map(shear, other)
     assert same_direction_map(shear, other, tolerance=2e-4)
+
+
+def _rotation_by_hand(rotation):
+    """XYZ Euler R = Rz Ry Rx, written out."""
+    x, y, z = rotation
+    rx = np.array([[1, 0, 0], [0, np.cos(x), -np.sin(x)], [0, np.sin(x), np.cos(x)]])
+    ry = np.array([[np.cos(y), 0, np.sin(y)], [0, 1, 0], [-np.sin(y), 0, np.cos(y)]])
+    rz = np.array([[np.cos(z), -np.sin(z), 0], [np.sin(z), np.cos(z), 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _blender_mapping(vector_type, rotation, scale, vector):
+    """Cycles' svm_mapping on one direction, Location 0 (NORMAL normalised), from its source."""
+    r, s = _rotation_by_hand(rotation), np.diag(scale)
+    if vector_type in ("POINT", "VECTOR"):
+        return r @ s @ vector
+    if vector_type == "TEXTURE":
+        return np.linalg.inv(s) @ r.T @ vector
+    out = r @ np.linalg.inv(s) @ vector
+    return out / np.linalg.norm(out)
+
+
+def _chain(stages, vector, zeroed=False):
+    """The chain (the texture's side first) on ``vector``: the outermost stage first."""
+    for vector_type, rotation, scale in reversed(stages):
+        vector = _blender_mapping(vector_type, (0.0, 0.0, 0.0) if zeroed else rotation, scale, vector)
+    return vector
+
+
+def _lookup(stages):
+    matrices = [vector_transform_matrix(vector_type, (0.0, 0.0, 0.0), rotation, scale)
+                for vector_type, rotation, scale in stages]
+    return rotation_part(functools.reduce(np.matmul, matrices))
+
+
+ANGLE = st.floats(-np.pi, np.pi)
+STAGE = st.tuples(st.sampled_from(VECTOR_TYPES), st.tuples(ANGLE, ANGLE, ANGLE),
+                  st.sampled_from([(1.0, 1.0, 1.0), (2.0, 2.0, 2.0), (-0.5, -0.5, -0.5)]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(stages=st.lists(STAGE, min_size=1, max_size=3), direction=st.tuples(ANGLE, ANGLE))
+def test_a_uniformly_scaled_chain_is_its_zeroed_self_after_its_rotation(stages, direction):
+    """Brute force: the chain equals its zeroed self applied to rotation_part(product of its matrices) d."""
+    theta, phi = direction
+    vector = np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+    assert rotation_comes_first([scale for _, _, scale in stages])
+    lookup = _lookup(stages)
+    np.testing.assert_allclose(lookup @ lookup.T, np.eye(3), atol=1e-9)
+    assert np.linalg.det(lookup) == pytest.approx(1.0)
+    np.testing.assert_allclose(_chain(stages, vector), _chain(stages, lookup @ vector, zeroed=True), atol=1e-9)
+
+
+def test_a_stretch_keeps_the_rotation_in_the_bake():
+    stages = [("POINT", (0.4, 0.0, 0.7), (1.0, 2.0, 1.0))]
+    assert not rotation_comes_first([scale for _, _, scale in stages])
+    vector = np.array([0.0, 0.6, 0.8])
+    assert not np.allclose(_chain(stages, vector), _chain(stages, _lookup(stages) @ vector, zeroed=True), atol=1e-3)
