@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 
 from addon.core.mapping import (
     VECTOR_TYPES, axis_mapping_matrix, following_turn, is_similarity, rig_local_direction, rig_lookup_matrix,
-    rotation_comes_first, rotation_euler_degrees, rotation_part, same_direction_map, solid_angle_weights, vector_transform_matrix, world_radiance)
+    rotation_comes_first, rotation_euler_degrees, rotation_part, same_direction_map, solid_angle_weights,
+    vector_transform_matrix, world_radiance)
 from addon.core.probe import ProbeError
 from addon.core.sphere import euler_xyz_matrix, row_solid_angles
 from tests.core import oracles
