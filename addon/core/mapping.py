@@ -183,3 +183,17 @@ def same_direction_map(a, b, tolerance=1e-4):
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     normalised = [m / np.cbrt(abs(np.linalg.det(m))) for m in (a, b)]
     return bool(np.allclose(normalised[0], normalised[1], rtol=0.0, atol=tolerance))
+
+
+def rotation_comes_first(scales):
+    """Whether a chain of lookup stages with these ``scales`` ((x, y, z) each) does the same as its rotations
+    alone followed by the chain with every rotation zero, so that a world baked with the rotations zeroed is
+    the real one seen through the rotations: true where every scale is the same number on all axes (a
+    multiple of the identity commutes with any rotation; vector_transform_matrix refuses translations)."""
+    return all(scale[0] != 0.0 and np.allclose(scale, scale[0], rtol=1e-6, atol=0.0) for scale in scales)
+
+
+def rotation_part(matrix):
+    """The rotation R of a matrix c R (c any non-zero number, R orthonormal with determinant +1)."""
+    matrix = np.asarray(matrix, np.float64)
+    return matrix / np.cbrt(np.linalg.det(matrix))
