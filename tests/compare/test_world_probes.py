@@ -1,5 +1,6 @@
 """Worlds of .blend files (--world FILE.blend:WORLD) and physical skies (--sky) as the comparison's probes."""
 
+import json
 import math
 import subprocess
 import sys
@@ -15,7 +16,7 @@ from addon.comparison.options import parse_options
 
 from tests.exr_files import write_exr
 
-from .conftest import SCENE
+from .conftest import COMPARE, REPO, SCENE
 
 
 def refused(capsys, argv):
@@ -133,10 +134,10 @@ def test_one_render_takes_a_world_probe(worlds_blend, tmp_path):
     """``compare.py render --hdri FILE.blend:WORLD``: the world is what lights the render. Under a uniform grey
     world of radiance 0.5, a grey Lambertian of albedo 0.7 that sees the whole sky has radiance 0.35, and
     nothing is brighter or coloured."""
-    from .conftest import COMPARE, REPO
     result = subprocess.run([sys.executable, COMPARE, "render", "--scene", SCENE, "--hdri", f"{worlds_blend}:Grey",
                              "--method", "world", "--samples", "4", "--resolution-percent", "5", "--materials", "diffuse",
-                             "--out", str(tmp_path / "one")], capture_output=True, text=True, timeout=240, cwd=REPO)
+                             "--out", str(tmp_path / "one")], capture_output=True, text=True, timeout=240,
+                            cwd=REPO)
     assert result.returncode == 0, result.stderr
     exrs = list((tmp_path / "one" / "renders" / "worlds-Grey").glob("cycles-world-s0004.exr"))
     assert len(exrs) == 1
@@ -144,3 +145,31 @@ def test_one_render_takes_a_world_probe(worlds_blend, tmp_path):
     assert np.allclose(pixels[:, :, 0], pixels[:, :, 1], atol=1e-6)
     assert np.allclose(pixels[:, :, 0], pixels[:, :, 2], atol=1e-6)
     assert np.max(pixels) == pytest.approx(0.35, rel=0.02)
+
+
+def test_a_world_probe_renders_on_a_worker_as_it_does_at_home(worlds_blend, tmp_path):
+    """--world on --workers 1: the .blend goes to the worker as a probe file does, the worker's copy is named
+    back to the client's path, and the renders and the lamps' light list are the sequential run's bit for bit
+    (but for the bake's time)."""
+    pytest.importorskip("distributed")
+    from .test_distributed import exr_contents
+
+    arguments = ["--world", f"{worlds_blend}:Ramp", "--scene", SCENE, "--counts", "4", "--world-samples", "2",
+                 "--reference-samples", "4", "--samples", "2", "--resolution-percent", "3", "--materials", "diffuse"]
+    runs = {}
+    for name, extra in (("sequential", []), ("workers", ["--workers", "1"])):
+        out = tmp_path / name
+        result = subprocess.run([sys.executable, COMPARE, *arguments, "--out", str(out), *extra],
+                                capture_output=True, text=True, timeout=600, cwd=str(REPO))
+        assert result.returncode == 0, result.stderr
+        runs[name] = out, json.loads((out / "results.json").read_text())
+    (home, sequential), (away, workers) = runs["sequential"], runs["workers"]
+    assert [e["probe"] for e in workers["renders"]] == [f"{worlds_blend}:Ramp"] * 3
+    for ours, theirs in zip(workers["renders"], sequential["renders"]):
+        assert ours["error"] is None and ours["exr"] == theirs["exr"]
+        assert exr_contents(away / ours["exr"]) == exr_contents(home / theirs["exr"])
+        if ours["lights"]:
+            lights = [json.loads((out / entry["lights"]).read_text()) for out, entry in ((away, ours), (home, theirs))]
+            for document in lights:
+                assert document["blender"]["bake"].pop("seconds") > 0.0  # the one thing a second bake changes
+            assert lights[0] == lights[1]
