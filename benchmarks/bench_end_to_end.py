@@ -37,6 +37,7 @@ sys.path.insert(0, REPO)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from machine import is_idle, load_average, machine_report  # noqa: E402
+from probe_world import world_lit_by  # noqa: E402
 
 from addon.core.output_file import write_bytes_atomically  # noqa: E402
 PROBES = os.path.join(REPO, "out", "benchmark-probes")
@@ -209,17 +210,7 @@ def operator_report(probe, count, method):
     """The operator's first and second run on a world lit by ``probe``, in this Blender session."""
     import bpy
 
-    import addon
-
-    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
-    addon.register()
-    world = bpy.data.worlds.new("Benchmark")
-    if world.node_tree is None:  # Blender 4.x worlds start without nodes
-        world.use_nodes = True
-    bpy.context.scene.world = world
-    texture = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
-    texture.image = bpy.data.images.load(probe)
-    world.node_tree.links.new(texture.outputs["Color"], world.node_tree.nodes["Background"].inputs["Color"])
+    world_lit_by(probe)
     runs = []
     for _ in range(2):
         started = time.perf_counter()

@@ -35,6 +35,7 @@ REPO = os.path.dirname(BENCHMARKS)
 sys.path.insert(0, BENCHMARKS)
 
 from machine import is_idle, load_average, machine_report  # noqa: E402
+from probe_world import world_lit_by  # noqa: E402
 
 WIDTH = 8192
 FIRST_COUNT = 256
@@ -126,17 +127,7 @@ def session(checkout, probe, counts, profile_lines=None):
     sys.path.insert(0, checkout)
     import bpy
 
-    import addon
-
-    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
-    addon.register()
-    world = bpy.data.worlds.new("Benchmark")
-    if world.node_tree is None:  # Blender 4.x worlds start without nodes
-        world.use_nodes = True
-    bpy.context.scene.world = world
-    texture = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
-    texture.image = bpy.data.images.load(probe)
-    world.node_tree.links.new(texture.outputs["Color"], world.node_tree.nodes["Background"].inputs["Color"])
+    world_lit_by(probe)
     if profile_lines:
         import cProfile
         import pstats
