@@ -36,10 +36,9 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from machine import is_idle, load_average, machine_report  # noqa: E402
+from machine import is_idle, load_average, machine_report, record  # noqa: E402
 from probe_world import world_lit_by  # noqa: E402
 
-from addon.core.output_file import write_bytes_atomically  # noqa: E402
 PROBES = os.path.join(REPO, "out", "benchmark-probes")
 SOURCE = os.path.join(os.path.dirname(REPO), "shared", "hdri", "debevec_latlong", "grace_probe_latlong.hdr")
 ROWS_PER_BAND = 256
@@ -110,10 +109,7 @@ def main():
         "| probe | file | method | " + " | ".join(STAGES) + " |\n|---|---|---|" + "---|" * len(STAGES), *stage_rows])
     print(report)
     if arguments.record:
-        if not arguments.force and not is_idle(loads):
-            sys.exit(f"not writing {arguments.record}: the load rose above 1 during the runs, so the figures "
-                     "are not comparable (--force records them anyway)")
-        write_bytes_atomically(arguments.record, (report + "\n").encode())
+        record(arguments.record, report, loads, arguments.force)
 
 
 STAGES = ("read", "validate", "energy map", "cut", "lights and irradiance cells", "irradiance error", "sha256")

@@ -32,9 +32,10 @@ import time
 
 BENCHMARKS = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(BENCHMARKS)
+sys.path.insert(0, REPO)  # the add-on, for --record (a session puts its own checkout first)
 sys.path.insert(0, BENCHMARKS)
 
-from machine import is_idle, load_average, machine_report  # noqa: E402
+from machine import is_idle, load_average, machine_report, record  # noqa: E402
 from probe_world import world_lit_by  # noqa: E402
 
 WIDTH = 8192
@@ -83,12 +84,7 @@ def main():
                         table(results, arguments.counts)])
     print(report)
     if arguments.record:
-        if not arguments.force and not is_idle(loads):
-            sys.exit(f"not writing {arguments.record}: the load rose above 1 during the runs, so the figures "
-                     "are not comparable (--force records them anyway)")
-        from addon.core.output_file import write_bytes_atomically
-
-        write_bytes_atomically(arguments.record, (report + "\n").encode())
+        record(arguments.record, report, loads, arguments.force)
 
 
 def table(results, counts):

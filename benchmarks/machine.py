@@ -40,3 +40,14 @@ def machine_report(loads):
 
 def is_idle(loads):
     return max(loads) <= IDLE_LOAD
+
+
+def record(path, report, loads, force=False):
+    """Write ``report`` to ``path`` (--record), all or nothing; refused, exiting with the reason, where the
+    load rose above IDLE_LOAD during the runs, unless ``force``."""
+    if not force and not is_idle(loads):
+        raise SystemExit(f"not writing {path}: the load rose above {IDLE_LOAD:g} during the runs, so the figures "
+                         "are not comparable (--force records them anyway)")
+    from addon.core.output_file import write_bytes_atomically
+
+    write_bytes_atomically(path, (report + "\n").encode())

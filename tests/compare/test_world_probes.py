@@ -17,15 +17,12 @@ from addon.comparison.options import parse_options
 from tests.exr_files import write_exr
 
 from .conftest import COMPARE, REPO, SCENE
+from .test_options import refused as refused_line
 
 
 def refused(capsys, argv):
-    with pytest.raises(SystemExit) as stop:
-        parse_options(argv)
-    assert stop.value.code == 2
-    lines = capsys.readouterr().err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("compare: error: ")
-    return lines[0].removeprefix("compare: error: ")
+    """The one line of a refused command line, without its "compare: error: " prefix."""
+    return refused_line(capsys, argv).removeprefix("compare: error: ")
 
 
 @pytest.fixture
