@@ -35,8 +35,8 @@ from ..core.mapping import rotation_comes_first, rotation_part
 from ..core.probe import ProbeError
 from ..core.sphere import row_solid_angles
 from ..core.sun_disc import sky_sun_direction, window_irradiance
-from .world_probe import (DIFFUSE_RAY, ValueHolder, _constant, _constant_holder, _diffuse_ray_value, _lookup_stages,
-                          _source, read_file_image)
+from .world_probe import (DIFFUSE_RAY, ValueHolder, diffuse_ray_value, fixed_value, fixed_value_holder, lookup_stages,
+                          read_file_image, socket_source)
 from .world_visibility import added_node_names
 
 NAME = "Median Cut Lights Bake"  # the temporary scene, camera and world copies
@@ -191,9 +191,9 @@ def world_state_key(world, settings=BakeSettings()):
             continue
         digest.update(repr((node.bl_idname, node.name, [group.name for group in groups], _rna_state(node, 3))).encode())
         for socket in node.inputs:
-            source = _source(socket, groups)
+            source = socket_source(socket, groups)
             while source.node is not None and source.node.get(RIG_NODE_KEY) == "offset":
-                source = _source(source.node.inputs["Vector"], source.groups)
+                source = socket_source(source.node.inputs["Vector"], source.groups)
             fed_by = (source.node.name, source.socket.identifier) if source.node is not None else None
             value = getattr(source.socket, "default_value", None) if fed_by is None else None
             if source.socket.as_pointer() in followed:
@@ -215,7 +215,7 @@ def lighting_nodes(world):
     pending = [(output.inputs["Surface"], ())]
     while pending:
         socket, groups = pending.pop()
-        source = _source(socket, groups)
+        source = socket_source(socket, groups)
         node = source.node
         if node is None:
             continue
@@ -253,8 +253,8 @@ def followed_chain(world):
     background, background_groups = backgrounds[0]
     label = f"Background '{background.name}' Strength"
     try:
-        strength = _constant(background.inputs["Strength"], background_groups, label)
-        holder = _constant_holder(background.inputs["Strength"], background_groups, label)
+        strength = fixed_value(background.inputs["Strength"], background_groups, label)
+        holder = fixed_value_holder(background.inputs["Strength"], background_groups, label)
     except ProbeError:
         return None
     chains = []
@@ -265,7 +265,7 @@ def followed_chain(world):
         if vector is None or not vector.enabled:
             return None
         try:
-            stages, direction_input = _lookup_stages(texture, groups)
+            stages, direction_input = lookup_stages(texture, groups)
         except ProbeError:
             return None
         if len(stages) < 2 or not np.allclose(stages[0].matrix, np.eye(3), rtol=0.0, atol=1e-12):
@@ -281,7 +281,7 @@ def followed_chain(world):
     feeds = {outer.node.as_pointer(): inner.node.inputs["Vector"] for inner, outer in zip(stages, stages[1:])}
     for node, groups in nodes:
         for socket in node.inputs:
-            source = _source(socket, groups).node
+            source = socket_source(socket, groups).node
             if source is None:
                 continue
             if source.type == "TEX_COORD" and socket != direction_input:
@@ -308,7 +308,7 @@ def clear_cache():
 def _taken_shaders(node, groups):
     """The shader inputs of a Mix Shader that a diffuse ray takes: both where its factor is not fixed."""
     try:
-        factor, _ = _diffuse_ray_value(node.inputs[0], groups, f"Mix Shader '{node.name}' Fac")
+        factor, _ = diffuse_ray_value(node.inputs[0], groups, f"Mix Shader '{node.name}' Fac")
     except ProbeError:
         return [node.inputs[1], node.inputs[2]]
     factor = min(max(factor, 0.0), 1.0)
@@ -555,7 +555,7 @@ def _world_sun_direction(sky, groups):
     where its Vector input is available (the disc sky types have none: they ignore anything linked there)."""
     lookup = np.eye(3)
     if sky.inputs[0].enabled:
-        for stage in _lookup_stages(sky, groups)[0]:
+        for stage in lookup_stages(sky, groups)[0]:
             lookup = lookup @ stage.matrix
     direction = np.linalg.solve(lookup, sky_sun_direction(sky.sun_elevation, sky.sun_rotation))
     return direction / np.linalg.norm(direction)

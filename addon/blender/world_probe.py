@@ -9,9 +9,11 @@ nodes, Light Path ray types (Is Diffuse Ray 1, Is Camera Ray 0, ...) and Math no
 (a Light Path split then picks the branch lighting takes, and that choice is reported).
 Along the way each Background's strength times the Mix weights, and every Mapping node and
 the texture's own texture mapping (collected into the lookup matrix of the core, each with
-where its rotation is stored, for the rig's drivers), are kept per HDRI. The Mix Shader that world_visibility puts in front of the output is looked
-through. Anything the lights could not reproduce is a ProbeError whose message names the
-node to change.
+where its rotation is stored, for the rig's drivers), are kept per HDRI. The Mix Shader that
+world_visibility puts in front of the output is looked through. Anything the lights could not
+reproduce is a ProbeError whose message names the node to change; a Background colour that is
+no such chain is NotAnHdriChain, and world_bake bakes that world, walking its tree with the same
+socket_source, fixed_value, diffuse_ray_value and lookup_stages.
 """
 
 import functools
@@ -136,7 +138,7 @@ def find_world_probe(world):
     hdris, constant, seen, unlit = [], np.zeros(3), [], []
     for background, groups, weight in _backgrounds(output.inputs["Surface"], (), 1.0, walk):
         label = f"Background '{background.name}'"
-        strength = _constant(background.inputs["Strength"], groups, f"{label} Strength")
+        strength = fixed_value(background.inputs["Strength"], groups, f"{label} Strength")
         if strength < 0.0:
             raise ProbeError(f"{label} has Strength {strength:g}: negative light cannot be turned into lamps")
         color, grading = _grading_chain(background.inputs["Color"], groups)
@@ -286,16 +288,16 @@ def _hdri(background, background_groups, color, strength, grading=()):
     if texture.projection != "EQUIRECTANGULAR":
         raise ProbeError(f"{label} uses the {texture.projection.replace('_', ' ').title()} projection; "
                          "only Equirectangular world images can be turned into lights")
-    strength_holder = ValueHolder(_constant_holder(background.inputs["Strength"], background_groups,
+    strength_holder = ValueHolder(fixed_value_holder(background.inputs["Strength"], background_groups,
                                                    f"Background '{background.name}' Strength"), "default_value")
-    stages, direction_input = _lookup_stages(texture, groups)
+    stages, direction_input = lookup_stages(texture, groups)
     return WorldHdri(background=background, texture=texture, image=texture.image,
                      lookup_matrix=functools.reduce(np.matmul, [stage.matrix for stage in stages]),
                      strength=float(strength), strength_holder=strength_holder, stages=tuple(stages),
                      direction_input=direction_input, grading=grading)
 
 
-def _lookup_stages(texture, groups):
+def lookup_stages(texture, groups):
     """The texture mapping, then the chain of Mapping nodes feeding the texture's Vector, and
     the input socket at the chain's far end."""
     mapping = texture.texture_mapping
@@ -310,15 +312,15 @@ def _lookup_stages(texture, groups):
         matrix=vector_transform_matrix(mapping.vector_type, tuple(mapping.translation), tuple(mapping.rotation),
                                        tuple(mapping.scale), name=label) @ axis_matrix)]
     direction_input = texture.inputs["Vector"]
-    vector = _source(direction_input, groups)
+    vector = socket_source(direction_input, groups)
     while vector.node is not None and vector.node.type == "MAPPING":
         node, label = vector.node, f"Mapping '{vector.node.name}'"
         location = (0.0, 0.0, 0.0)
         if node.vector_type in ("POINT", "TEXTURE"):
-            location = _constant(node.inputs["Location"], vector.groups, f"{label} Location")
-        rotation = _constant(node.inputs["Rotation"], vector.groups, f"{label} Rotation")
-        scale = _constant(node.inputs["Scale"], vector.groups, f"{label} Scale")
-        rotation_holder = _constant_holder(node.inputs["Rotation"], vector.groups, f"{label} Rotation")
+            location = fixed_value(node.inputs["Location"], vector.groups, f"{label} Location")
+        rotation = fixed_value(node.inputs["Rotation"], vector.groups, f"{label} Rotation")
+        scale = fixed_value(node.inputs["Scale"], vector.groups, f"{label} Scale")
+        rotation_holder = fixed_value_holder(node.inputs["Rotation"], vector.groups, f"{label} Rotation")
         holders = tuple(ValueHolder(rotation_holder, "default_value", None if rotation_holder.type == "VALUE" else axis)
                         for axis in range(3))
         stages.append(LookupStage(
@@ -326,7 +328,7 @@ def _lookup_stages(texture, groups):
             rotation_holders=holders,
             matrix=vector_transform_matrix(node.vector_type, location, rotation, scale, name=label)))
         direction_input = node.inputs["Vector"]
-        vector = _source(direction_input, vector.groups)
+        vector = socket_source(direction_input, vector.groups)
         if vector.node is None:
             raise ProbeError(f"{label} has nothing connected to its Vector input, so the world is one flat colour; "
                              "connect a Texture Coordinate node's Generated output")
@@ -358,7 +360,7 @@ class _Walk:
 def _backgrounds(socket, groups, weight, walk):
     """(Background node, groups, weight) of every Background mixed into a shader socket as a
     diffuse ray sees them, in the order a reader scans the tree: a Mix Shader's first shader first."""
-    source = _source(socket, groups)
+    source = socket_source(socket, groups)
     node = source.node
     if node is None:
         return
@@ -367,7 +369,7 @@ def _backgrounds(socket, groups, weight, walk):
     elif node.type == "MIX_SHADER" and node.name in walk.added_nodes:  # Hide World: the user's shader is second
         yield from _backgrounds(node.inputs[2], source.groups, weight, walk)
     elif node.type == "MIX_SHADER":
-        factor, by_ray = _diffuse_ray_value(node.inputs[0], source.groups, f"Mix Shader '{node.name}' Fac")
+        factor, by_ray = diffuse_ray_value(node.inputs[0], source.groups, f"Mix Shader '{node.name}' Fac")
         factor = min(max(factor, 0.0), 1.0)
         if by_ray:
             walk.branches.append(f"Mix Shader '{node.name}': "
@@ -385,12 +387,12 @@ def _backgrounds(socket, groups, weight, walk):
                          "joined by Mix and Add Shaders, can be turned into lights")
 
 
-def _diffuse_ray_value(socket, groups, label):
+def diffuse_ray_value(socket, groups, label):
     """(value a diffuse ray sees at a float input, whether a Light Path decided it)."""
-    source = _source(socket, groups)
+    source = socket_source(socket, groups)
     node = source.node
     if node is None or node.type == "VALUE":
-        return _constant(socket, groups, label), False
+        return fixed_value(socket, groups, label), False
     if node.type == "LIGHT_PATH":
         if source.socket.identifier not in DIFFUSE_RAY:
             raise ProbeError(f"{label} comes from Light Path '{node.name}' {source.socket.name}, which changes from "
@@ -398,7 +400,7 @@ def _diffuse_ray_value(socket, groups, label):
         return DIFFUSE_RAY[source.socket.identifier], True
     if node.type == "MATH" and node.operation in MATH_OPERATIONS:
         arity, function = MATH_OPERATIONS[node.operation]
-        values = [_diffuse_ray_value(node.inputs[k], source.groups, label) for k in range(arity)]
+        values = [diffuse_ray_value(node.inputs[k], source.groups, label) for k in range(arity)]
         value = float(function(*(v for v, _ in values)))
         if node.use_clamp:
             value = min(max(value, 0.0), 1.0)
@@ -414,11 +416,11 @@ def _grading_chain(socket, groups):
     the one nearest that source first): followed through every node of GRADING_NODES by the one
     input its colour comes in through."""
     operations = []
-    source = _source(socket, groups)
+    source = socket_source(socket, groups)
     while source.node is not None and source.node.type in GRADING_NODES:
         operation, colour_input = GRADING_NODES[source.node.type](source.node, source.socket, source.groups)
         operations.append(operation)
-        source = _source(colour_input, source.groups)
+        source = socket_source(colour_input, source.groups)
     return source, tuple(reversed(operations))
 
 
@@ -437,23 +439,23 @@ def _parameter(node, identifier, groups):
     baked)."""
     socket = _by_identifier(node.inputs, identifier)
     label = f"{node.bl_label} '{node.name}' {socket.name}"
-    source = _source(socket, groups)
+    source = socket_source(socket, groups)
     if source.node is not None and source.node.type in ("LIGHT_PATH", "MATH") and socket.type == "VALUE":
         try:
-            return _diffuse_ray_value(socket, groups, label)[0]
+            return diffuse_ray_value(socket, groups, label)[0]
         except ProbeError:  # not ray types alone: what drives it is named below
             pass
     if source.node is not None and source.node.type not in ("VALUE", "RGB"):
         raise NotAnHdriChain(f"{label} is driven by '{source.node.name}' ({source.node.bl_label}); only colour "
                              "nodes with fixed settings can be evaluated on the HDRI's pixels", source.node)
-    return _constant(socket, groups, label)
+    return fixed_value(socket, groups, label)
 
 
 def _colour_input(node, identifiers, groups):
     """The one of the inputs ``identifiers`` that the image comes in through: the one not fixed (the
     first where all are). NotAnHdriChain where more than one is driven."""
     driven = [identifier for identifier in identifiers
-              if (source := _source(_by_identifier(node.inputs, identifier), groups)).node is not None
+              if (source := socket_source(_by_identifier(node.inputs, identifier), groups)).node is not None
               and source.node.type not in ("VALUE", "RGB")]
     if len(driven) > 1:
         raise NotAnHdriChain(f"{node.bl_label} '{node.name}' combines two driven inputs; only colour nodes of "
@@ -541,7 +543,7 @@ def _math(node, output, groups):
                              f"on the HDRI's pixels; only {', '.join(MATH_OPERATIONS)} can", node)
     identifiers = [socket.identifier for socket in node.inputs][:MATH_OPERATIONS[node.operation][0]]
     colour = _colour_input(node, identifiers, groups)
-    feeding = _source(_by_identifier(node.inputs, colour), groups).socket
+    feeding = socket_source(_by_identifier(node.inputs, colour), groups).socket
     return (Math(node.operation, _fixed_inputs(node, identifiers, colour, groups), node.use_clamp,
                  feeding.type if feeding.type in ("RGBA", "VECTOR") else "VALUE", _scene_linear_luminance(),
                  node=node.name),
@@ -563,11 +565,11 @@ GRADING_NODES = {"HUE_SAT": _hue_saturation, "BRIGHTCONTRAST": _bright_contrast,
                  "VECT_MATH": _vector_math, "MATH": _math}
 
 
-def _constant(socket, groups, label):
+def fixed_value(socket, groups, label):
     """The fixed value of an input socket (followed through reroutes, groups, Value and RGB nodes);
     a Value node feeding a vector gives it in every component, as Blender converts it. NaN and
     infinity are refused."""
-    value = _constant_holder(socket, groups, label).default_value
+    value = fixed_value_holder(socket, groups, label).default_value
     if isinstance(value, float):
         value = value if socket.type == "VALUE" else tuple(value for _ in socket.default_value)
     else:
@@ -577,10 +579,10 @@ def _constant(socket, groups, label):
     return value
 
 
-def _constant_holder(socket, groups, label):
+def fixed_value_holder(socket, groups, label):
     """The socket whose default_value is an input's fixed value: the input itself (or the group
     node's input it comes from) or a Value or RGB node's output."""
-    source = _source(socket, groups)
+    source = socket_source(socket, groups)
     if source.node is None:
         return source.socket
     if source.node.type in ("VALUE", "RGB"):
@@ -589,7 +591,7 @@ def _constant_holder(socket, groups, label):
                          "only fixed values can be turned into lights", source.node)
 
 
-def _source(socket, groups):
+def socket_source(socket, groups):
     """What feeds an input socket, looking through reroutes, muted nodes and node groups."""
     while True:
         links = [link for link in socket.links if link.is_valid and not link.is_muted]
