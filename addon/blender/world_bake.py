@@ -141,14 +141,17 @@ class FollowedChain:
 _cache = {}  # key -> BakedWorld, the latest last
 
 
-def bake_world(world, settings=BakeSettings()):
-    """The BakedWorld of ``world`` (from the cache where its lighting branch has not changed)."""
+def bake_world(world, settings=BakeSettings(), progress=None):
+    """The BakedWorld of ``world`` (from the cache where its lighting branch has not changed); ``progress``,
+    where given, is called with the fraction done after each render."""
     steps = bake_steps(world, settings)
     while True:
         try:
-            next(steps)
+            done = next(steps)
         except StopIteration as finished:
             return finished.value
+        if progress is not None:
+            progress(done)
 
 
 def bake_steps(world, settings=BakeSettings()):

@@ -19,7 +19,7 @@ from ..render_settings import set_constellation_render_settings, uses_light_tree
 from ..rig import build_rig, followable_hdri, followed_source, release_rotation_offset, remove_rig
 from ..shared_world import check_world_edits, release_world
 from ..world_cache import world_pixels
-from ..world_bake import BakeSettings, bake_steps
+from ..world_bake import BakeSettings, bake_steps, bake_world
 from ..world_probe import NotAnHdriChain, WorldProbe, branches_note, find_world_probe
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
@@ -28,7 +28,8 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
     """Replace the world's lighting by sun lamps placed with Debevec's median cut of its HDRI.
 
     Properties: count (number of lamps, 1 to the image's pixel count), method ('median-cut'
-    or 'variance', the region split, or 'fit', lights fitted to the irradiance), horizon_split (cut at the world's horizon first), shadow_softness
+    or 'variance', the region split, or 'fit', lights fitted to the irradiance), horizon_split
+    (cut at the world's horizon first), shadow_softness
     ('hard': angle 0; 'region': each region's angular diameter; 'spread': the cone its light is
     spread over; both times angle_scale),
     hide_world_lighting (world stays visible to the camera only), keep_glossy (the world also
@@ -135,13 +136,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         probe = WorldProbe(world=world, hdris=())
         chain = followed_source(probe)
         check_world_edits(context.scene, probe, self.hide_world_lighting, self.keep_glossy, chain)
-        steps = bake_steps(world, BakeSettings())
-        while True:
-            try:
-                progress.update(0.9 * next(steps))
-            except StopIteration as finished:
-                baked = finished.value
-                break
+        baked = bake_world(world, BakeSettings(), progress=lambda done: progress.update(0.9 * done))
         if chain is None:
             derived = derive_world([MapSource(baked.radiance, 1.0)], point_lights=baked.point_lights)
         else:  # baked unturned at strength 1 (world_bake.FollowedChain): seen through the chain, at its strength
@@ -221,10 +216,7 @@ def _light_list(probe, pixels, made, options):
     if not probe.hdris:
         return _baked_light_list(probe, pixels, made, options)
     main = next(hdri for hdri in probe.hdris if pixels[hdri.image].radiance.shape[:2] == world_map.radiance.shape[:2])
-    blender = {"world": probe.world.name, "image": main.image.name, "reader": pixels[main.image].reader,
-               "lookup_matrix": world_map.lookup_matrix.tolist(), "shadow_softness": options.shadow_softness,
-               "angle_scale": options.angle_scale,
-               "options": {name: getattr(options, name) for name in LIGHT_OPTION_NAMES}}
+    blender = _blender_record(probe, made, options, image=main.image.name, reader=pixels[main.image].reader)
     if main.grading:
         blender["grading"] = _grading_record(main)
     if len(probe.hdris) > 1 or any(probe.constant_rgb):
@@ -236,25 +228,33 @@ def _light_list(probe, pixels, made, options):
         blender["uniform_rgb"] = list(probe.constant_rgb)
     if probe.branches:
         blender["light_path"] = list(probe.branches)
-    return light_list_document(made.light_set, pixels[main.image].source_path, pixels[main.image].sha256,
-                               extra={"irradiance_error": made.irradiance_error, "blender": blender},
-                               sun_angle_rule=options.shadow_softness, sun_angle_scale=options.angle_scale)
+    return _document(made, options, pixels[main.image].source_path, pixels[main.image].sha256, blender)
 
 
 def _baked_light_list(probe, baked, made, options):
     """The light-list document of a baked world (``baked``: world_bake.BakedWorld): its source is the bake,
     named by the lighting branch's state; blender.bake holds the bake's settings, time and suns."""
     settings = BakeSettings()
-    blender = {"world": probe.world.name, "image": None, "reader": "bake",
-               "lookup_matrix": made.world_map.lookup_matrix.tolist(), "shadow_softness": options.shadow_softness,
-               "angle_scale": options.angle_scale,
-               "options": {name: getattr(options, name) for name in LIGHT_OPTION_NAMES},
-               "bake": {"width": settings.width, "height": settings.height, "samples": settings.samples,
-                        "strips": settings.strips, "seconds": baked.seconds, "cached": baked.cached,
-                        "state": baked.key,
-                        "suns": [{"node": sun.node_name, "direction": sun.direction.tolist(),
-                                  "irradiance_rgb": sun.irradiance_rgb.tolist()} for sun in baked.suns]}}
-    return light_list_document(made.light_set, f"baked:{probe.world.name}", baked.key,
+    blender = _blender_record(probe, made, options, image=None, reader="bake")
+    blender["bake"] = {"width": settings.width, "height": settings.height, "samples": settings.samples,
+                       "strips": settings.strips, "seconds": baked.seconds, "cached": baked.cached,
+                       "state": baked.key,
+                       "suns": [{"node": sun.node_name, "direction": sun.direction.tolist(),
+                                 "irradiance_rgb": sun.irradiance_rgb.tolist()} for sun in baked.suns]}
+    return _document(made, options, f"baked:{probe.world.name}", baked.key, blender)
+
+
+def _blender_record(probe, made, options, image, reader):
+    """The light list's blender section that every world has: world, image, reader, lookup, shadows and the
+    operator's options (kept for Update)."""
+    return {"world": probe.world.name, "image": image, "reader": reader,
+            "lookup_matrix": made.world_map.lookup_matrix.tolist(), "shadow_softness": options.shadow_softness,
+            "angle_scale": options.angle_scale,
+            "options": {name: getattr(options, name) for name in LIGHT_OPTION_NAMES}}
+
+
+def _document(made, options, source_path, sha256, blender):
+    return light_list_document(made.light_set, source_path, sha256,
                                extra={"irradiance_error": made.irradiance_error, "blender": blender},
                                sun_angle_rule=options.shadow_softness, sun_angle_scale=options.angle_scale)
 
