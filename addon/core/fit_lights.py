@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .color import REC709_LUMA
-from .irradiance import GRID_HEIGHT, GRID_WIDTH, fibonacci_normals
+from .irradiance import CHUNK_PIXELS, GRID_HEIGHT, GRID_WIDTH, cell_irradiance, fibonacci_normals
 from .lights import make_light, region_moments, scaled_light_rgb
 from .parallel import in_threads
 from .sphere import (column_azimuths, direction_to_pixel, euler_xyz_matrix, mean_cosine_cone_angle, pixel_direction,
@@ -42,8 +42,6 @@ from .sphere import (column_azimuths, direction_to_pixel, euler_xyz_matrix, mean
 FIT_NORMAL_COUNT = 1500
 NORMALS_PER_LIGHT = 24  # at least this many fitting normals per light: fewer let many lights fit between them
 FIT_NORMAL_TURN = euler_xyz_matrix((31.0, 17.0, 53.0))  # turns the fitting spiral off the scoring one
-CELLS_PER_STEP = 2048
-CHUNK_PIXELS = 1 << 15
 MAX_FIT_LIGHTS = 64  # for time: 256 lights took 74 s on a 256 x 128 probe (0.015 % against variance's 0.037 %)
 KMEANS_SEED = 2024
 KMEANS_STARTS = 32  # k-means starts times lights: several starts where a fit is cheap, one from 32 lights on
@@ -122,15 +120,6 @@ def fit_normals(count):
     """The normals ``count`` lights are fitted on: a Fibonacci spiral of FIT_NORMAL_COUNT, or NORMALS_PER_LIGHT
     per light where that is more, turned off the scoring one."""
     return fibonacci_normals(max(FIT_NORMAL_COUNT, NORMALS_PER_LIGHT * count)) @ FIT_NORMAL_TURN.T
-
-
-def cell_irradiance(vectors, normals):
-    """sum over cells of max(0, n . v) at each normal: (normals,) for (cells, 3) vectors."""
-    total = np.zeros(len(normals))
-    for start in range(0, len(vectors), CELLS_PER_STEP):
-        facing = normals @ vectors[start:start + CELLS_PER_STEP].T
-        total += np.maximum(facing, 0.0, out=facing).sum(axis=1)
-    return total
 
 
 def least_squares_on_simplex(gram, rhs, total):

@@ -51,10 +51,17 @@ class ProbeIrradiance:
     def __init__(self, radiance=None, normal_count=NORMAL_COUNT, cells=None):
         self.normals = fibonacci_normals(normal_count)
         cell_vectors = cells.vectors() if cells is not None else coarse_direction_sums(radiance)
-        self.irradiance = np.zeros(normal_count)
-        for start in range(0, len(cell_vectors), CELLS_PER_STEP):  # normals x cells at once would be 65 MB
-            facing = self.normals @ cell_vectors[start:start + CELLS_PER_STEP].T
-            self.irradiance += np.maximum(facing, 0.0, out=facing).sum(axis=1)
+        self.irradiance = cell_irradiance(cell_vectors, self.normals)
+
+
+def cell_irradiance(vectors, normals):
+    """sum over cells of max(0, n . v) at each normal: (normals,) for (cells, 3) vectors, CELLS_PER_STEP
+    cells at a time (normals x cells at once would be 65 MB)."""
+    total = np.zeros(len(normals))
+    for start in range(0, len(vectors), CELLS_PER_STEP):
+        facing = normals @ vectors[start:start + CELLS_PER_STEP].T
+        total += np.maximum(facing, 0.0, out=facing).sum(axis=1)
+    return total
 
 
 class CoarseCells:

@@ -20,12 +20,12 @@ from .parallel import in_threads
 from .sphere import column_azimuths, row_polar_angles, row_solid_angles
 
 CHUNK_PIXELS = 1 << 15  # pixels converted to float64 at a time: they stay in cache
-SH9_NAMES = ("L00", "L1-1", "L10", "L11", "L2-2", "L2-1", "L20", "L21", "L22")
 BAND_WEIGHTS = np.array([np.pi] + [2.0 * np.pi / 3.0] * 3 + [np.pi / 4.0] * 5)
 _C0, _C1, _C2 = 0.5 / np.sqrt(np.pi), np.sqrt(3.0 / (4.0 * np.pi)), np.sqrt(15.0 / (4.0 * np.pi))
 _C20, _C22 = np.sqrt(5.0 / (16.0 * np.pi)), np.sqrt(15.0 / (16.0 * np.pi))
-# (row factor, column factor, constant) of each basis function, in SH9_NAMES order; row factors
-# 1, sin t, cos t, sin^2 t, sin t cos t, 3 cos^2 t - 1; column factors 1, sin p, cos p, sin 2p / 2, cos 2p
+# (row factor, column factor, constant) of each basis function, in the order L00, L1-1, L10, L11, L2-2,
+# L2-1, L20, L21, L22; row factors 1, sin t, cos t, sin^2 t, sin t cos t, 3 cos^2 t - 1; column factors
+# 1, sin p, cos p, sin 2p / 2, cos 2p
 _TERMS = ((0, 0, _C0), (1, 1, _C1), (2, 0, _C1), (1, 2, _C1), (3, 3, _C2), (4, 1, _C2), (5, 0, _C20), (4, 2, _C2),
           (3, 4, _C22))
 
