@@ -75,11 +75,17 @@ def aim_quaternion(direction):
     """(w, x, y, z) of the shortest turn taking +Z to ``direction``, (1 + z, Z x d) normalised, in
     double precision: a lamp aimed with it points along ``direction`` to about 1e-7, where Blender's
     single-precision to_track_quat is off by up to 2.5e-6. Near -Z, 1 + z is taken as
-    (x^2 + y^2) / (1 - z), which keeps its digits; a half turn about X takes +Z to -Z itself."""
+    r (r / (1 - z)) with r = hypot(x, y), which keeps its digits; a half turn about X takes +Z to -Z
+    itself. The quaternion is scaled to its largest component before it is normalised, so that
+    components far below 1 (a direction within 1e-154 of -Z) do not underflow in its norm."""
     x, y, z = np.asarray(direction, np.float64) / np.linalg.norm(direction)
-    quaternion = np.array([1.0 + z if z >= 0.0 else (x * x + y * y) / (1.0 - z), -y, x, 0.0])
-    norm = np.linalg.norm(quaternion)
-    return (0.0, 1.0, 0.0, 0.0) if norm == 0.0 else tuple(float(c) for c in quaternion / norm)
+    ring = np.hypot(x, y)
+    quaternion = np.array([1.0 + z if z >= 0.0 else ring * (ring / (1.0 - z)), -y, x, 0.0])
+    largest = np.abs(quaternion).max()
+    if largest == 0.0:
+        return (0.0, 1.0, 0.0, 0.0)
+    quaternion /= largest
+    return tuple(float(c) for c in quaternion / np.linalg.norm(quaternion))
 
 
 def cone_angle(solid_angle):
