@@ -14,7 +14,7 @@ energy-weighted mean direction of those pixels is the sun's direction to second 
 import numpy as np
 
 from .probe import ProbeError
-from .sphere import row_solid_angles
+from .sphere import direction_to_pixel, row_solid_angles
 
 
 def sky_sun_direction(elevation, rotation):
@@ -68,10 +68,9 @@ def add_point_light(radiance, direction, irradiance_rgb):
     length = np.linalg.norm(direction)
     if direction.shape != (3,) or not np.isfinite(length) or length == 0.0:
         raise ProbeError(f"a point light's direction {tuple(direction.tolist())} must be a finite non-zero vector")
-    x, y, z = direction / length
     height, width = radiance.shape[:2]
-    column = (0.5 - np.arctan2(y, x) / (2.0 * np.pi)) * width - 0.5
-    row = np.clip((0.5 - np.arcsin(np.clip(z, -1.0, 1.0)) / np.pi) * height - 0.5, 0.0, height - 1.0)
+    x, y = direction_to_pixel(direction / length, width, height)
+    column, row = x - 0.5, np.clip(y - 0.5, 0.0, height - 1.0)  # from pixel coordinates to pixel-centre indices
     first_column, first_row = int(np.floor(column)), min(int(np.floor(row)), height - 2) if height > 1 else 0
     s, t = column - first_column, row - first_row
     solid_angles = row_solid_angles(height, width)
