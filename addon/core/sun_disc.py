@@ -14,14 +14,14 @@ energy-weighted mean direction of those pixels is the sun's direction to second 
 import numpy as np
 
 from .probe import ProbeError
-from .sphere import direction_to_pixel, row_solid_angles
+from .sphere import direction_from_angles, direction_to_pixel, row_solid_angles
 
 
 def sky_sun_direction(elevation, rotation):
     """Unit direction towards the Sky Texture's sun for its ``sun_elevation`` and ``sun_rotation``
     (radians): rotation 0 puts it towards +Y, growing rotation turns it towards +X (found by rendering
     the sky: the disc's brightest pixel)."""
-    return np.array([np.cos(elevation) * np.sin(rotation), np.cos(elevation) * np.cos(rotation), np.sin(elevation)])
+    return direction_from_angles(np.pi / 2.0 - elevation, np.pi / 2.0 - rotation)
 
 
 def window_solid_angles(height, width, latitude_range, longitude_span):
@@ -49,9 +49,7 @@ def window_centroid(radiance, latitude_range, longitude_range):
     azimuths = left + (right - left) * (np.arange(width) + 0.5) / width
     weights = window_solid_angles(height, width, latitude_range, abs(right - left))[:, None] * np.sum(
         np.asarray(radiance, np.float64), axis=2)
-    directions = np.stack(np.broadcast_arrays(np.cos(latitudes)[:, None] * np.cos(azimuths)[None, :],
-                                              np.cos(latitudes)[:, None] * np.sin(azimuths)[None, :],
-                                              np.sin(latitudes)[:, None]), axis=-1)
+    directions = direction_from_angles(np.pi / 2.0 - latitudes[:, None], azimuths[None, :])
     mean = np.einsum("ij,ijk->k", weights, directions)
     return mean / np.linalg.norm(mean)
 
