@@ -6,11 +6,21 @@ seconds, not a half-finished batch.
 
 import argparse
 import math
+import re
+
+# argparse takes "-1e-3" and "-inf" for options (its own pattern knows only "-1" and "-1.5"), so
+# "--rotation -1e-3 0 0" would fail with "expected 3 arguments"; this one lets every negative number
+# through to the type, which then says what is wrong with it
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)(e[-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
 
 
 class OneLineParser(argparse.ArgumentParser):
     """argparse whose mistakes are one line; the usage is printed only where an argument is
     missing, the one mistake the usage answers."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
     def error(self, message):
         if "required" in message or "expected" in message:

@@ -10,16 +10,13 @@ import threading
 import numpy as np
 import pytest
 
+from addon.core.irradiance import ProbeIrradiance, irradiance_error
+from addon.core.light_list import light_set_from_document
 from addon.core.probe_file import read_probe_pixels
 from addon.core.sphere import euler_xyz_matrix
 from tests.conftest import REPO
-from tests.core.invariants import exact_total
-
-
-from addon.core.irradiance import ProbeIrradiance, irradiance_error
-from addon.core.light_list import light_set_from_document
-from tests.conftest import REPO
 from tests.core import oracles
+from tests.core.invariants import exact_total
 from tests.exr_files import write_exr
 
 LIGHT_KEYS = {"direction", "rgb", "strength", "color", "solid_angle", "angle", "spread_angle", "sun_angle", "sun_strength",
