@@ -13,7 +13,11 @@ the error's CoarseCells. Two kinds of start are fitted and the best kept:
 - the variance cut's lights (its region centroids and energies), so that with many lights the
   fit is never worse than the variance cut it starts from;
 - energy-weighted spherical k-means of the cells (k-means++ seeding with a fixed seed, then Lloyd
-  steps), which with few lights lands on the sky's bright lobes rather than on a cut's tiling.
+  steps), which with few lights lands on the sky's bright lobes rather than on a cut's tiling;
+- up to FULL_STEP_LIGHTS lights, an even spread (a Fibonacci spiral of the lights, turned by fixed
+  turns): the best few lights may sit where the probe has little light, such as one under the
+  horizon that fills the sky's shadow side, which no start drawn from the light reaches (rnl, 4
+  lights: 7.98 % against 8.28 % from the others).
 
 From each start, Levenberg-Marquardt steps move the directions (two tangent angles each) and the
 luminance energies together, energies kept non-negative; a light whose energy falls to 0 is moved
@@ -32,9 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .color import REC709_LUMA
+from .color import luminance
 from .irradiance import CHUNK_PIXELS, GRID_HEIGHT, GRID_WIDTH, cell_irradiance, fibonacci_normals
-from .lights import make_light, region_moments, scaled_light_rgb
+from .lights import make_light, region_lights, scaled_light_rgb
 from .parallel import in_threads
 from .sphere import (column_azimuths, direction_to_pixel, euler_xyz_matrix, mean_cosine_cone_angle, pixel_direction,
                      row_polar_angles, row_solid_angles)
@@ -45,6 +49,9 @@ FIT_NORMAL_TURN = euler_xyz_matrix((31.0, 17.0, 53.0))  # turns the fitting spir
 MAX_FIT_LIGHTS = 64  # for time: 256 lights took 74 s on a 256 x 128 probe (0.015 % against variance's 0.037 %)
 KMEANS_SEED = 2024
 KMEANS_STARTS = 32  # k-means starts times lights: several starts where a fit is cheap, one from 32 lights on
+SPREAD_STARTS = 32  # even-spread starts times lights (at most MAX_SPREAD_STARTS), up to FULL_STEP_LIGHTS lights
+MAX_SPREAD_STARTS = 8
+SPREAD_SEED = 1
 LLOYD_STEPS = 12
 FIT_STEPS = 80
 RESEED_ROUNDS = 3
@@ -63,7 +70,7 @@ class CellSummary:
 
     @property
     def luminance_vectors(self):
-        return np.einsum("ckx,k->cx", self.channel_vectors, np.asarray(REC709_LUMA))
+        return luminance(np.swapaxes(self.channel_vectors, 1, 2))
 
 
 def cell_summary(radiance, grid_width=GRID_WIDTH, grid_height=GRID_HEIGHT, irradiance_cells=None):
@@ -84,7 +91,7 @@ def cell_summary(radiance, grid_width=GRID_WIDTH, grid_height=GRID_HEIGHT, irrad
         band, start, stop = chunk
         block = radiance[start:stop].astype(np.float64)
         if irradiance_cells is not None:
-            irradiance_cells.add(start, block @ np.asarray(REC709_LUMA))
+            irradiance_cells.add(start, luminance(block))
         return np.tensordot(row_factors[:, start:stop], block, axes=(1, 0))  # 3 factors x W x 3 channels
 
     columns = np.zeros((len(row_edges) - 1, 3, width, 3))
@@ -284,13 +291,14 @@ class Fit:
     rgb: np.ndarray  # (lights, 3) energies per channel, strength 1
 
 
-def fit_to_cells(summary, count, start_directions):
-    """The Fit of ``count`` lights to the CellSummary's irradiance, from the better of the given start
-    directions (the variance cut's) and energy-weighted spherical k-means."""
+def fit_to_cells(summary, count, start_directions, extra_starts=()):
+    """The Fit of ``count`` lights to the CellSummary's irradiance, from the best of the given start
+    directions (the variance cut's), energy-weighted spherical k-means, even spreads and any
+    ``extra_starts`` ((count, 3) unit directions each; benchmarks/few_lights_bound.py gives random ones)."""
     normals = fit_normals(count)
     merged = target_vectors(summary, count)
     rgb_target = np.stack([cell_irradiance(merged[:, k], normals) for k in range(3)], axis=1)
-    luminance_target = rgb_target @ np.asarray(REC709_LUMA)  # differs from the luminance cells' only in cells
+    luminance_target = luminance(rgb_target)  # differs from the luminance cells' only in cells
     # whose channels straddle a normal's horizon differently
     totals = summary.rgb.sum(axis=0)
     scale = luminance_target.mean()  # the fit is made on the irradiance relative to its mean
@@ -304,7 +312,13 @@ def fit_to_cells(summary, count, start_directions):
         for seed in range(KMEANS_SEED, KMEANS_SEED + max(1, KMEANS_STARTS // count)):
             starts[f"k-means {seed}"] = kmeans_directions(vectors[lit] / lengths[lit, None], lengths[lit], count,
                                                           seed)
-    fitted = {name: refine(normals, luminance_target / scale, float(totals @ REC709_LUMA) / scale, start)
+    if count <= FULL_STEP_LIGHTS:
+        turns = np.random.default_rng(SPREAD_SEED).uniform(0.0, 360.0, (min(MAX_SPREAD_STARTS, SPREAD_STARTS // count), 3))
+        for index, turn in enumerate(turns):
+            starts[f"spread {index}"] = fibonacci_normals(count) @ euler_xyz_matrix(turn).T
+    for index, directions in enumerate(extra_starts):
+        starts[f"extra {index}"] = np.asarray(directions, np.float64)
+    fitted = {name: refine(normals, luminance_target / scale, float(luminance(totals)) / scale, start)
               for name, start in starts.items()}
     best = min(fitted, key=lambda name: fitted[name][2])
     directions = fitted[best][0]
@@ -318,12 +332,8 @@ def fitted_lights(radiance, count, start_regions, lookup_matrix=None, strength_s
     ``start_regions``; ``lookup_matrix``, ``strength_scale`` and ``irradiance_cells`` as in region_lights."""
     height, width = radiance.shape[:2]
     summary = cell_summary(radiance, irradiance_cells=irradiance_cells)
-    starts = []
-    for (x0, y0, x1, y1), moment in zip(start_regions, region_moments(radiance, start_regions)):
-        length = np.linalg.norm(moment.direction_sum)
-        starts.append(moment.direction_sum / length if moment.energy > 0.0 and length > 0.0 else
-                      pixel_direction((x0 + x1) / 2.0, (y0 + y1) / 2.0, width, height))
-    fit = fit_to_cells(summary, count, np.array(starts))
+    starts = np.array([light.direction for light in region_lights(radiance, start_regions)])  # image frame
+    fit = fit_to_cells(summary, count, starts)
     to_world = np.linalg.inv(lookup_matrix) if lookup_matrix is not None else np.eye(3)
     rgb = scaled_light_rgb(list(fit.rgb), strength_scale)
     return [make_light(to_world @ direction, light_rgb, *covered)
@@ -339,7 +349,7 @@ def _coverage(summary, directions, width, height):
     centres = pixel_direction((x0 + x1) / 2.0, (y0 + y1) / 2.0, width, height)
     cell_directions = np.where(lengths[:, None] > 0.0, vectors / np.maximum(lengths, 1e-300)[:, None], centres)
     nearest = np.argmax(cell_directions @ directions.T, axis=1)
-    energy = summary.rgb @ np.asarray(REC709_LUMA)
+    energy = luminance(summary.rgb)
     covered = []
     for light, direction in enumerate(directions):
         cells = np.flatnonzero(nearest == light)
