@@ -16,7 +16,7 @@ from addon.blender.operators import create_lights
 from addon.blender.rig import ROTATION_OFFSET, baked_world_problem, find_rig, rig_status
 from addon.blender.world_bake import BakeSettings, world_state_key
 
-from .worlds import new_world
+from .worlds import new_world, world_tree_snapshot
 
 TINY = BakeSettings(width=128, height=64, samples=1, strips=2)
 START = (0.3, -0.2, 0.5)  # the Mapping's rotation when the lamps are made
@@ -158,3 +158,29 @@ def test_no_rig_without_a_single_chain(empty_file):
     assert world_bake.followed_chain(world) is None
     assert bpy.ops.world.median_cut_lights(count=4) == {"FINISHED"}
     assert rig_status(empty_file) is None
+
+
+def test_bake_lights_keeps_a_baked_worlds_lamps_as_they_are_now_and_clear_restores_the_world(empty_file):
+    """Bake Lights on the rig of a baked world: plain lamps with the turned directions and doubled energies
+    the rig gave them, no rig and no drivers; they stay put when the world turns again."""
+    world, mapping, _, background = mapped_world(empty_file, "ShaderNodeTexGradient")
+    before = world_tree_snapshot(world)
+    assert bpy.ops.world.median_cut_lights(count=8) == {"FINISHED"}
+    made, energies = lamp_state(empty_file)
+    rotation = (-0.6, 0.4, 1.9)
+    mapping.inputs["Rotation"].default_value = rotation
+    background.inputs["Strength"].default_value = 2.0
+    assert bpy.ops.world.median_cut_lights_bake() == {"FINISHED"}
+    assert find_rig(find_constellation(empty_file)) is None and rig_status(empty_file) is None
+    lamps = constellation_lamps(find_constellation(empty_file))
+    assert len(lamps) == 8 and all(lamp.parent is None and lamp.data.animation_data is None for lamp in lamps)
+    baked, baked_energies = lamp_state(empty_file)
+    np.testing.assert_allclose(baked, turned(made, START, rotation), atol=1e-5)
+    np.testing.assert_allclose(baked_energies, 2.0 * energies, rtol=1e-6)
+    mapping.inputs["Rotation"].default_value = START
+    np.testing.assert_allclose(lamp_state(empty_file)[0], baked, atol=1e-7)
+    assert bpy.ops.world.median_cut_lights_clear() == {"FINISHED"}
+    assert [obj.name for obj in bpy.data.objects] == []
+    background.inputs["Strength"].default_value = 1.0
+    after = world_tree_snapshot(world)
+    assert after == before
