@@ -14,7 +14,7 @@ from ..blender.lamps import constellation_document
 from ..core.output_file import replacing
 from ..core.probe import ProbeError
 from ..core.probe_file import native_output_silenced
-from .world_bake import world_state_key
+from .world_bake import bake_world, baked_world_map, followed_chain, world_state_key
 from .world_probe import NotAnHdriChain, find_world_probe, read_file_image
 
 
@@ -126,6 +126,24 @@ def blend_world_names(blend_path):
 
 def set_world(scene, blend_path, world_name):
     """Light the scene with world ``world_name`` appended from ``blend_path``; RenderFailure where it is not there."""
+    scene.world = appended_world(blend_path, world_name)
+
+
+def baked_world_radiance(blend_path, world_name):
+    """The map (H x W x 3 float32, strength 1) that Create Lights cuts into lamps for world ``world_name`` of
+    ``blend_path``, baked as the operator bakes it (the same pixels, so the lamps' regions fall on it), with
+    everything appended for it removed again; RenderFailure, or ProbeError for a world lamps cannot light."""
+    kinds = (bpy.data.worlds, bpy.data.node_groups, bpy.data.images, bpy.data.textures)
+    before = {block.as_pointer() for kind in kinds for block in kind}
+    try:
+        world = appended_world(blend_path, world_name)
+        return baked_world_map(bake_world(world), followed_chain(world)).world_map.radiance
+    finally:
+        bpy.data.batch_remove([block for kind in kinds for block in kind if block.as_pointer() not in before])
+
+
+def appended_world(blend_path, world_name):
+    """World ``world_name`` appended from ``blend_path``; RenderFailure where it is not there."""
     try:
         with bpy.data.libraries.load(blend_path, link=False) as (source, target):
             if world_name not in source.worlds:
@@ -135,7 +153,7 @@ def set_world(scene, blend_path, world_name):
             target.worlds = [world_name]
     except OSError as error:
         raise RenderFailure(f"Blender cannot open {blend_path} ({blender_message(error)})") from None
-    scene.world = target.worlds[0]
+    return target.worlds[0]
 
 
 def physical_sky_type():

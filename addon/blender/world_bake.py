@@ -32,9 +32,11 @@ import bpy
 import numpy as np
 
 from ..core.mapping import rotation_comes_first, rotation_part
+from ..core.pipeline import derive_world
 from ..core.probe import ProbeError
 from ..core.sphere import row_solid_angles
 from ..core.sun_disc import sky_sun_direction, window_irradiance
+from ..core.world_mix import MapSource
 from .world_probe import (DIFFUSE_RAY, ValueHolder, diffuse_ray_value, fixed_value, fixed_value_holder, lookup_stages,
                           read_file_image, socket_source)
 from .world_visibility import added_node_names
@@ -181,6 +183,17 @@ def bake_steps(world, settings=BakeSettings()):
     while len(_cache) > CACHE_SIZE:
         del _cache[next(iter(_cache))]
     return made
+
+
+def baked_world_map(baked, chain):
+    """The core.pipeline.DerivedWorld that Create Lights cuts for BakedWorld ``baked``: its map with the suns
+    as points of light, seen through the FollowedChain ``chain`` (the map was baked unturned at strength 1)
+    at its strength where the world has one, else as baked."""
+    if chain is None:
+        return derive_world([MapSource(baked.radiance, 1.0)], point_lights=baked.point_lights)
+    return derive_world([MapSource(baked.radiance, chain.strength, chain.lookup_matrix)],
+                        point_lights=[(direction, chain.strength * irradiance)
+                                      for direction, irradiance in baked.point_lights])
 
 
 def world_state_key(world, settings=BakeSettings()):

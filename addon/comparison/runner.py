@@ -27,8 +27,8 @@ from ..ledger import Ledger, LedgerError
 from . import imaging, report
 from .distributed import render_on_cluster
 from .metrics import error_metrics, flip_left_out
-from .model import (ENGINES, RESULTS, RenderSettings, entry_key, is_results_document, new_entry, plan, probe_labels,
-                    probe_names, regions_key, row_name, row_of, row_order, upgraded, world_in_blend)
+from .model import (ENGINES, RESULTS, RenderSettings, entry_key, is_results_document, new_entry, plan, probe_file,
+                    probe_labels, probe_names, regions_key, row_name, row_of, row_order, upgraded, world_in_blend)
 from .render_step import attempt_render
 
 RENDER_SETTINGS = ("scene", "resolution", "rotation", "materials")
@@ -294,16 +294,17 @@ def draw_overlays(summary, lamp_entries, documents, out, stream):
     {"median-cut" or "median-cut+horizon": {count: png}}; with the probe read, its size, sha256 and the
     irradiance error of its nine spherical-harmonic coefficients, the real-time baseline."""
     probe = summary["path"]
-    if world_in_blend(probe) is not None:
-        summary["overlay_error"] = "the lamps of a world from a .blend are cut from its bake, which is not kept"
-        return
+    world = world_in_blend(probe)
     try:
-        radiance = prepare_radiance(scene_render.read_image_file(probe), name=probe)
-    except (ProbeError, OSError) as error:
+        if world is not None:  # baked again here as the workers baked it, where the lamps' regions lie
+            radiance = scene_render.baked_world_radiance(*world)
+        else:
+            radiance = prepare_radiance(scene_render.read_image_file(probe), name=probe)
+    except (ProbeError, OSError, scene_render.RenderFailure) as error:
         summary["overlay_error"] = str(error)
         print(f"no region overlays for {probe}: {error}", file=stream)
         return
-    summary.update(width=radiance.shape[1], height=radiance.shape[0], sha256=file_sha256(probe),
+    summary.update(width=radiance.shape[1], height=radiance.shape[0], sha256=file_sha256(probe_file(probe)),
                    sh9_irradiance_error=sh9_irradiance_error(ProbeIrradiance(radiance), sh9_coefficients(radiance)))
     for entry in lamp_entries:
         regions = regions_key(entry)

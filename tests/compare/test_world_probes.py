@@ -1,5 +1,6 @@
 """Worlds of .blend files (--world FILE.blend:WORLD) and physical skies (--sky) as the comparison's probes."""
 
+import hashlib
 import json
 import math
 import subprocess
@@ -170,3 +171,23 @@ def test_a_world_probe_renders_on_a_worker_as_it_does_at_home(worlds_blend, tmp_
             for document in lights:
                 assert document["blender"]["bake"].pop("seconds") > 0.0  # the one thing a second bake changes
             assert lights[0] == lights[1]
+    for out, results in ((home, sequential), (away, workers)):  # the report bakes the world again for its overlay
+        (summary,) = results["probes"]
+        assert "overlay_error" not in summary and (summary["width"], summary["height"]) == (1024, 512)
+        assert summary["sha256"] == hashlib.sha256(worlds_blend.read_bytes()).hexdigest()
+        assert summary["sh9_irradiance_error"]["rms"] == pytest.approx(ramp_sh9_rms(), rel=0.02)
+        overlay = bpy.data.images.load(str(out / summary["overlays"]["median-cut"]["4"]))
+        assert tuple(overlay.size) == (1024, 512)
+        bpy.data.images.remove(overlay)
+
+
+def ramp_sh9_rms():
+    """The SH9 irradiance error (RMS over the sphere, relative to the mean) of the 'Ramp' world, radiance
+    max(0, x): zonal about +X, so by Funk-Hecke its irradiance is sum_l lambda_l c_l P_l(cos) with
+    c_l = (2l + 1)/2 I_l, lambda_l = 2 pi I_l, I_l = int_0^1 t P_l(t) dt; SH9 keeps l <= 2, and the mean of
+    P_l^2 over the sphere is 1 / (2l + 1)."""
+    nodes, weights = np.polynomial.legendre.leggauss(32)
+    t, w = (nodes + 1.0) / 2.0, weights / 2.0  # on [0, 1]: exact for these polynomials
+    terms = [2.0 * np.pi * (2 * l + 1) / 2.0 * np.dot(w, t * np.polynomial.legendre.legval(t, [0] * l + [1])) ** 2
+             for l in range(41)]
+    return math.sqrt(sum(term ** 2 / (2 * l + 1) for l, term in enumerate(terms) if l > 2)) / terms[0]

@@ -9,9 +9,8 @@ from ...core.color_nodes import graded_radiance
 from ...core.extract import METHODS
 from ...core.light_formats import require_blender_suns_hold
 from ...core.light_list import light_list_document
-from ...core.pipeline import derive_world, world_lights
+from ...core.pipeline import world_lights
 from ...core.probe import ProbeError
-from ...core.world_mix import MapSource
 from ..lamps import constellation_lamps, constellation_world, create_constellation
 from ..preview import show_region_preview
 from ..properties import LIGHT_OPTION_NAMES, light_options
@@ -19,7 +18,7 @@ from ..render_settings import set_constellation_render_settings, uses_light_tree
 from ..rig import build_rig, followable_hdri, followed_source, release_rotation_offset, remove_rig
 from ..shared_world import check_world_edits, release_world
 from ..world_cache import world_pixels
-from ..world_bake import BakeSettings, bake_steps, bake_world
+from ..world_bake import BakeSettings, bake_steps, bake_world, baked_world_map
 from ..world_probe import NotAnHdriChain, WorldProbe, branches_note, find_world_probe
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
@@ -137,13 +136,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         chain = followed_source(probe)
         check_world_edits(context.scene, probe, self.hide_world_lighting, self.keep_glossy, chain)
         baked = bake_world(world, BakeSettings(), progress=lambda done: progress.update(0.9 * done))
-        if chain is None:
-            derived = derive_world([MapSource(baked.radiance, 1.0)], point_lights=baked.point_lights)
-        else:  # baked unturned at strength 1 (world_bake.FollowedChain): seen through the chain, at its strength
-            derived = derive_world([MapSource(baked.radiance, chain.strength, chain.lookup_matrix)],
-                                   point_lights=[(direction, chain.strength * irradiance)
-                                                 for direction, irradiance in baked.point_lights])
-        return probe, baked, world_lights(derived, self.count, self.method, self.horizon_split)
+        return probe, baked, world_lights(baked_world_map(baked, chain), self.count, self.method, self.horizon_split)
 
     def replace_lamps(self, scene, probe, made, document):
         """The new constellation in place of the last one, with its render settings, rig and world
