@@ -39,7 +39,7 @@ from .core.parallel import limit_threads, thread_count
 from .core.pipeline import ExtractionOptions, probe_file_lights
 from .core.png import png_bytes
 from .core.probe import ProbeError
-from .core.probe_file import file_sha256
+from .core.probe_file import file_sha256, require_utf8_path
 from .extract import add_extraction_options
 from .ledger import LOCK_NAME, Ledger, LedgerError
 
@@ -293,10 +293,9 @@ def csv_row(entry):
 def probe_sha256(path):
     """(the sha256 of the probe file at ``path``, None), or (None, why it cannot be read, naming it)."""
     try:
-        path.encode()
-    except UnicodeEncodeError:  # bytes that are not UTF-8, which os.fsdecode gave as surrogates
-        return None, (f"{path}: its path is not valid UTF-8, which the image libraries and Dask cannot take; "
-                      "rename it")
+        require_utf8_path(path)
+    except ProbeError as error:
+        return None, str(error)
     try:
         if not stat.S_ISREG(os.stat(path).st_mode):
             return None, f"{path}: not a regular file"

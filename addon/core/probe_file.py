@@ -32,7 +32,7 @@ INTERLEAVE_PIXELS = 1 << 17  # pixels of a band interleaved at a time: their 1.5
 
 def read_probe_pixels(path):
     """H x W x C float pixels of an EXR or Radiance file."""
-    path = os.fspath(path)
+    path = require_utf8_path(os.fspath(path))
     if os.path.isdir(path):
         raise ProbeError(f"{path}: is a folder, not an image file")
     try:
@@ -47,6 +47,17 @@ def read_probe_pixels(path):
     if magic.startswith(RADIANCE_MAGICS):
         return read_radiance(path)
     raise ProbeError(f"{path}: not an OpenEXR or Radiance .hdr image")
+
+
+def require_utf8_path(path):
+    """``path``; ProbeError where its name holds bytes that are not UTF-8 (which Python keeps as surrogates):
+    the OpenEXR binding crashes the process on such a path, and USD and Dask refuse it."""
+    try:
+        path.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ProbeError(f"{path}: its path is not valid UTF-8, which the image libraries, USD and Dask cannot "
+                         "take; rename it") from None
+    return path
 
 
 def read_exr(path):

@@ -149,6 +149,23 @@ def test_bad_input_gives_one_clear_line_and_no_output(tmp_path, probe, case, mes
     assert not output.parent.exists() or os.listdir(output.parent) == []
 
 
+def test_a_probe_whose_name_is_not_utf8_is_one_line_not_a_crash(tmp_path, probe):
+    """The OpenEXR binding crashed the process (a segmentation fault) on a path holding bytes that are not UTF-8."""
+    latin1 = os.fsencode(tmp_path) + b"/caf\xe9.exr"  # Latin-1, as an old archive may name it
+    try:
+        with open(latin1, "wb") as stream:
+            stream.write(open(probe, "rb").read())
+    except OSError:  # a file system that takes UTF-8 names only (macOS)
+        pytest.skip("this file system takes UTF-8 names only")
+    result = subprocess.run([sys.executable, "-m", "addon", "extract", latin1, "-n", "4", "-o", tmp_path / "out.json"],
+                            cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1
+    assert result.stderr.strip().splitlines() == [  # stderr shows the byte as the escape of its surrogate
+        f"error: {tmp_path}/caf\\udce9.exr: its path is not valid UTF-8, which the image libraries, USD and Dask cannot "
+        "take; rename it"]
+    assert not (tmp_path / "out.json").exists()
+
+
 @pytest.mark.parametrize("output, overlay, message", [
     ("", None, "-o: no file name given; name the file to write"),
     ("lights.json", "", "--overlay: no file name given; name the file to write"),

@@ -48,8 +48,8 @@ def test_a_dangling_link_and_a_name_that_is_not_utf8_are_bad_probes_named_and_th
     assert status == 1, printed
     lines = printed.strip().splitlines()
     named = [] if undecodable is None else [
-        f"bad probe: {os.fsdecode(undecodable)}: its path is not valid UTF-8, which the image libraries and Dask "
-        "cannot take; rename it"]  # café sorts before dangling
+        f"bad probe: {os.fsdecode(undecodable)}: its path is not valid UTF-8, which the image libraries, USD and "
+        "Dask cannot take; rename it"]  # café sorts before dangling
     assert lines[-1 - len(named):] == [*named,
                                        f"bad probe: {library / 'dangling.hdr'}: no such file (a broken symbolic link)"]
     entries = summary(out)
