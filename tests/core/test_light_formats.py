@@ -135,6 +135,26 @@ def test_khronos_validator_finds_nothing_in_gltf_or_glb(tmp_path, document):
         assert report["info"]["extensionsUsed"] == ["KHR_lights_punctual"]
 
 
+def test_fitted_lights_pass_every_usd_validator_and_the_khronos_validator(tmp_path):
+    """The fit's lights (unequal energies, bounding-rectangle regions) in USD and glTF, as the cut's are."""
+    pixels = np.random.default_rng(8).random((32, 64, 3), dtype=np.float32)
+    pixels[9, 41] = (700.0, 500.0, 90.0)
+    light_set = extract_lights(prepare_radiance(pixels), 8, method="fit", rotation_euler_deg=(0, 0, 75))
+    document = light_list_document(light_set, "/probes/fit.exr", "cd" * 32)
+    write_usd(tmp_path / "fit.usda", document)
+    assert validation_errors(Usd.Stage.Open(str(tmp_path / "fit.usda"))) == []
+    _, lights = usd_lights(tmp_path / "fit.usda")
+    for (_, intensity, color, _, direction), light in zip(lights, document["lights"]):
+        mean_cosine = (1.0 + np.cos(light["sun_angle"] / 2.0)) / 2.0
+        np.testing.assert_allclose(intensity * color, mean_cosine * np.asarray(light["rgb"]), rtol=1e-6)
+        np.testing.assert_allclose(direction, light["direction"], atol=1e-6)
+    for name in ("fit.gltf", "fit.glb"):
+        write_light_list(tmp_path / name, document)
+    for report in gltf_validator_reports(tmp_path / "fit.gltf", tmp_path / "fit.glb"):
+        issues = report["issues"]
+        assert (issues["numErrors"], issues["numWarnings"], issues["numInfos"]) == (0, 0, 0), issue_codes(report)
+
+
 def test_khronos_validator_checks_the_lights(tmp_path, document):
     """The check above can fail: a colour above 1 and a rotation that is not a unit are errors."""
     gltf = json.loads(gltf_bytes(document))
