@@ -17,10 +17,12 @@ operator and the peer alternate, and the best of --repeats is shown, so that a b
 machine slows all of them alike. Stage times come from one extra process per probe that
 times each step of the same path in turn.
 
-Beside the figures stand the CPU's model and cores and the 1-minute load average before the runs
-and after each round of them. Above a load of 1 the report says the figures are not comparable
-(a busy machine slows our threads and a single-threaded peer differently), and --record, which
-writes the report to a file as well, refuses to write it unless --force.
+Beside the figures stand the CPU's model and cores, the 1-minute load average before the runs
+and after each round of them, and the cores other programs used during the runs (benchmarks/
+machine.py). Above a load of 1 before the runs, or with other programs above 0.25 cores, the report
+says the figures are not comparable (a busy machine slows our threads and a single-threaded peer
+differently), and --record, which writes the report to a file as well, refuses to write it unless
+--force.
 """
 
 import argparse
@@ -57,12 +59,15 @@ def main():
     parser.add_argument("--baseline", metavar="CHECKOUT", help="another checkout (git worktree add /tmp/main main) "
                                                                "whose command line runs alternately with this one's")
     parser.add_argument("--record", metavar="FILE", help="also write the report to FILE, only if the machine "
-                                                         "stayed idle (1-minute load average at most 1)")
+                                                         "was idle (1-minute load average at most 1 before the runs, other "
+                                                         "programs at most 0.25 cores during them)")
     parser.add_argument("--force", action="store_true", help="with --record: write it even under load")
     parser.add_argument("--worker", nargs=4, metavar=("KIND", "PROBE", "COUNT", "METHOD"), help=argparse.SUPPRESS)
     arguments = parser.parse_args()
     if arguments.worker:
         return worker(*arguments.worker)
+    if arguments.peer and not (os.path.isfile(arguments.peer) and os.access(arguments.peer, os.X_OK)):
+        parser.error(f"--peer {arguments.peer}: not an executable program")
     loads = [load_average()]
     if arguments.record and not arguments.force and not is_idle(loads):
         sys.exit(f"not measuring for --record {arguments.record}: the 1-minute load average is {loads[0]:.2f}, "

@@ -16,9 +16,10 @@ process's wall time and peak resident memory, and what the add-on keeps between 
 (blender/world_cache.py). With --baseline, the same processes of another checkout's add-on alternate
 with this one's.
 
-Beside the figures stand the CPU's model and cores and the 1-minute load average before the runs and
-after each round. Above a load of 1 the report says the figures are not comparable, and --record
-refuses to write them unless --force.
+Beside the figures stand the CPU's model and cores, the 1-minute load average before the runs and
+after each round, and the cores other programs used during the runs (benchmarks/machine.py). Above
+a load of 1 before the runs, or with other programs above 0.25 cores, the report says the figures
+are not comparable, and --record refuses to write them unless --force.
 """
 
 import argparse
@@ -53,7 +54,8 @@ def main():
     parser.add_argument("--baseline", metavar="CHECKOUT", help="another checkout (git worktree add /tmp/main main) "
                                                                "whose add-on runs alternately with this one's")
     parser.add_argument("--record", metavar="FILE", help="also write the report to FILE, only if the machine "
-                                                         "stayed idle (1-minute load average at most 1)")
+                                                         "was idle (1-minute load average at most 1 before the runs, other "
+                                                         "programs at most 0.25 cores during them)")
     parser.add_argument("--force", action="store_true", help="with --record: write it even under load")
     parser.add_argument("--profile", type=int, metavar="LINES", help="instead: cProfile of one first run, the "
                                                                      "LINES functions of most cumulative time")
