@@ -3,8 +3,10 @@
 Every ``.exr``, ``.hdr`` and ``.pic`` file under FOLDER is a probe (DIR, where it lies inside FOLDER, is
 not searched). Its light list goes to DIR under the same relative path (``sky/noon.exr`` ->
 ``DIR/sky/noon.json``, with ``noon-regions.png`` for --overlay), renamed only where that name would be
-another's (``output_stems``). ``DIR/summary.json`` is the ledger, rewritten whole after every probe, with
-``DIR/summary.csv`` beside it: a probe whose entry has the same source hash and settings, and whose
+another's (``output_stems``). ``DIR/summary.json`` is the ledger, with ``DIR/summary.csv`` beside it,
+rewritten whole as probes finish (at most once a second and for at most SUMMARY_SHARE of the run, since
+both grow with the library) and at the end, also after Ctrl+C; a run killed outright may leave the
+light lists of its last second unlisted, and the next run makes them again. A probe whose entry has the same source hash and settings, and whose
 outputs are there, is skipped, so an interrupted run resumes and a second run does nothing. What the
 ledger says an earlier run wrote for a probe that is gone, or under another name or format, is removed,
 so the summary describes what DIR holds. A probe that cannot be read as one is listed there and at the
@@ -48,6 +50,8 @@ HELP = "a light list for every probe under a folder, resumably, on a Dask cluste
 
 PROBE_SUFFIXES = (".exr", ".hdr", ".pic")  # all four characters long: a name's last four tell
 SUMMARY_JSON, SUMMARY_CSV = "summary.json", "summary.csv"
+SUMMARY_INTERVAL = 1.0  # seconds at least between two rewrites of the summaries
+SUMMARY_SHARE = 0.05  # the most of a run spent rewriting them (they grow with the library: O(n^2) if every probe did)
 RUN_FILES = (SUMMARY_JSON, SUMMARY_CSV, LOCK_NAME)  # at the top of DIR: no output may take their names
 OVERLAY_SUFFIX = "-regions.png"
 # Every name an output may end in. None is a probe suffix (so DIR inside FOLDER holds no probe of ours),
@@ -208,6 +212,8 @@ class Library:
 
     def __init__(self, out, folder, settings):
         self.out, self.folder, self.settings = out, folder, settings
+        self.next_write = 0.0  # time.monotonic() from which a finished probe rewrites the summaries
+        self.unwritten = None  # the probes of the last record() not written yet
         self.ledger = Ledger(out, SUMMARY_JSON, "extract-many run")
         self.path = self.ledger.path
         self.earlier = []  # the entries an earlier run left, whatever they are of
@@ -259,11 +265,19 @@ class Library:
         return all(os.path.isfile(os.path.join(self.out, name)) for name in files_of(entry))
 
     def record(self, entry, probes):
-        """Keep ``entry`` and rewrite both summaries, listing the probes of ``probes`` in their order."""
+        """Keep ``entry``, and rewrite both summaries (listing the probes of ``probes`` in their order) when the
+        last rewrite is long enough ago; flush() writes what is left."""
         self.entries[entry["probe"]] = entry
-        self.write(probes)
+        self.unwritten = probes
+        if time.monotonic() >= self.next_write:
+            self.write(probes)
+
+    def flush(self):
+        if self.unwritten is not None:
+            self.write(self.unwritten)
 
     def write(self, probes):
+        started = time.monotonic()
         entries = [self.entries[probe] for probe in probes if probe in self.entries]
         table = io.StringIO()
         writer = csv.writer(table, lineterminator="\n")
@@ -274,6 +288,9 @@ class Library:
                                "settings": self.settings, "probes": entries})
             write_bytes_atomically(os.path.join(self.out, SUMMARY_CSV),
                                    table.getvalue().encode(errors="surrogateescape"))  # a name's bytes, as they are
+        finished = time.monotonic()
+        self.next_write = finished + max(SUMMARY_INTERVAL, (finished - started) / SUMMARY_SHARE)
+        self.unwritten = None
 
 
 def files_of(entry):
@@ -444,6 +461,8 @@ def run_in_locked_folder(arguments, library, progress, stream):
                 extract_on_cluster(client, readable, folder, settings, finished)
         finally:
             bar.close()
+            with interrupt_deferred():
+                library.flush()
         seconds = time.perf_counter() - start
     entries = [library.entries[probe] for probe in probes]
     bad = [entry for entry in entries if entry["error"]]

@@ -300,3 +300,25 @@ def test_ctrl_c_ends_in_one_line_and_status_130_with_the_ledger_whole_and_a_resu
     resumed = in_a_process(library, "-n", 2, "--out", out)
     assert resumed.returncode == 0, resumed.stderr
     assert f"{count - len(entries)} of {count} probes to extract" in resumed.stderr
+
+
+def test_a_large_library_rewrites_its_summaries_a_few_times_and_ends_with_every_entry(tmp_path, monkeypatch):
+    """Both summaries grow with the library: rewritten after every probe, 1500 tiny probes spent 38 of their 45 s
+    on them. Now at most once a second (and 5 % of the run), and once more at the end."""
+    library, out = tmp_path / "library", tmp_path / "out"
+    small_probe(tmp_path / "sky.exr", (3, 9))
+    count = 300
+    for k in range(count):
+        (library / f"p{k:03}.exr").parent.mkdir(exist_ok=True)
+        (library / f"p{k:03}.exr").symlink_to(tmp_path / "sky.exr")
+    writes = []
+    real_write = extract_many.Library.write
+    monkeypatch.setattr(extract_many.Library, "write", lambda self, probes: writes.append(1) or real_write(self, probes))
+    started = time.monotonic()
+    status, printed = extract(library, "-n", 2, "--out", out)
+    assert status == 0, printed
+    assert len(writes) <= 2 + (time.monotonic() - started) / extract_many.SUMMARY_INTERVAL < count / 4
+    entries = summary(out)
+    assert sorted(entries) == [f"p{k:03}.exr" for k in range(count)]
+    with open(out / "summary.csv", newline="", encoding="utf-8") as stream:
+        assert [row["probe"] for row in csv.DictReader(stream)] == sorted(entries)
