@@ -34,6 +34,7 @@ import unicodedata
 from . import cluster
 from .arguments import OneLineParser, positive_int
 from .core.color import luminance
+from .core.extract import count_problem
 from .core.light_formats import FORMATS, unavailable_reason, write_light_list
 from .core.output_file import write_bytes_atomically
 from .core.overlay import overlay_png_pixels
@@ -97,7 +98,8 @@ def main(argv=None, prog=PROG):
     """Bad options, folders or clusters: one line and exit 2, as argparse's own mistakes."""
     arguments = build_parser(prog).parse_args(argv)
     try:
-        problem = cluster.cluster_option_problem(arguments) or format_problem(arguments.format)
+        problem = (cluster.cluster_option_problem(arguments) or format_problem(arguments.format)
+                   or count_problem(arguments.method, arguments.count))
         if problem:
             raise cluster.ClusterError(problem)
         return run(arguments)

@@ -72,9 +72,9 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
     if horizon_split and not horizon_is_a_row(lookup_matrix):
         raise ProbeError("a horizon split needs a lookup that keeps the world's up axis (no rotation, or a "
                          "turn about Z only); this one tilts it")
-    if METHODS[method].fitted and count > MAX_FIT_LIGHTS:
-        raise ProbeError(f"the {method} method places at most {MAX_FIT_LIGHTS} lights, got {count}; "
-                         "use the variance cut for more")
+    problem = count_problem(method, count)
+    if problem:
+        raise ProbeError(problem)
     regions = _regions(EnergyMap(radiance) if energy_map is None else energy_map, count, method, horizon_split)
     if METHODS[method].fitted:
         lights = fitted_lights(radiance, count, regions, lookup_matrix, strength_scale, irradiance_cells)
@@ -83,6 +83,13 @@ def extract_lights(radiance, count, method="median-cut", rotation_euler_deg=(0.0
     return LightSet(lights=lights, width=width, height=height, method=method,
                     strength_scale=float(strength_scale),
                     rotation_euler_deg=tuple(float(a) for a in rotation_euler_deg), horizon_split=horizon_split)
+
+
+def count_problem(method, count):
+    """Why ``method`` cannot place ``count`` lights whatever the probe, or None."""
+    if METHODS[method].fitted and count > MAX_FIT_LIGHTS:
+        return f"the {method} method places at most {MAX_FIT_LIGHTS} lights, got {count}; use the variance cut for more"
+    return None
 
 
 def _regions(energy_map, count, method, horizon_split):

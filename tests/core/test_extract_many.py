@@ -119,6 +119,14 @@ def test_a_summary_of_something_else_or_a_missing_folder_is_one_line(library, tm
     assert missing.stderr.strip() == f"python -m addon extract-many: error: {tmp_path / 'nowhere'}: no such folder"
 
 
+def test_more_fitted_lights_than_the_fit_places_are_refused_up_front_not_probe_by_probe(library, tmp_path):
+    result = extract_many(library, "--method", "fit", "-n", 65, "--out", tmp_path / "out")
+    assert result.returncode == 2
+    assert result.stderr.strip() == ("python -m addon extract-many: error: the fit method places at most 64 lights, "
+                                     "got 65; use the variance cut for more")
+    assert not (tmp_path / "out").exists()
+
+
 def test_an_unreachable_scheduler_is_one_line(library, tmp_path):
     pytest.importorskip("distributed")
     result = subprocess.run([sys.executable, "-m", "addon", "extract-many", str(library), "--out", str(tmp_path),
