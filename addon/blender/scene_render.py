@@ -15,7 +15,8 @@ from ..core.output_file import replacing
 from ..core.probe import ProbeError
 from ..core.probe_file import native_output_silenced
 from .world_bake import bake_world, baked_world_map, followed_chain, world_state_key
-from .world_probe import NotAnHdriChain, find_world_probe, read_file_image
+from .world_cache import world_pixels
+from .world_probe import NotAnHdriChain, UniformWorld, WorldHdri, find_world_probe, read_file_image
 
 
 class RenderFailure(Exception):
@@ -43,6 +44,10 @@ def check_world(scene, probe, rotation_deg):
     put_probe(scene, probe, rotation_deg)
     try:
         find_world_probe(scene.world)
+    except UniformWorld:
+        if not isinstance(probe, tuple):
+            raise  # the image probe does not reach the lighting: the scene's world lights with a fixed colour
+        world_state_key(scene.world)
     except NotAnHdriChain:
         world_state_key(scene.world)  # a world the operator bakes: what its bake would refuse, refused now
 
@@ -129,15 +134,20 @@ def set_world(scene, blend_path, world_name):
     scene.world = appended_world(blend_path, world_name)
 
 
-def baked_world_radiance(blend_path, world_name):
+def world_lighting_radiance(blend_path, world_name):
     """The map (H x W x 3 float32, strength 1) that Create Lights cuts into lamps for world ``world_name`` of
-    ``blend_path``, baked as the operator bakes it (the same pixels, so the lamps' regions fall on it), with
-    everything appended for it removed again; RenderFailure, or ProbeError for a world lamps cannot light."""
+    ``blend_path``, made as the operator makes it, so that the lamps' regions fall on it: its HDRIs through
+    their colour nodes (and a uniform colour) where it is an HDRI chain, else its bake. Everything appended
+    for it is removed again; RenderFailure, or ProbeError for a world lamps cannot light."""
     kinds = (bpy.data.worlds, bpy.data.node_groups, bpy.data.images, bpy.data.textures)
     before = {block.as_pointer() for kind in kinds for block in kind}
     try:
         world = appended_world(blend_path, world_name)
-        return baked_world_map(bake_world(world), followed_chain(world)).world_map.radiance
+        try:
+            probe = find_world_probe(world)
+        except NotAnHdriChain:
+            return baked_world_map(bake_world(world), followed_chain(world)).world_map.radiance
+        return world_pixels(probe, WorldHdri.lighting_radiance)[1].world_map.radiance
     finally:
         bpy.data.batch_remove([block for kind in kinds for block in kind if block.as_pointer() not in before])
 

@@ -27,7 +27,8 @@ import numpy as np
 from mathutils import Color
 
 from ..core.color_nodes import (MATH_OPERATIONS, VECTOR_MATH_OPERATIONS, BrightContrast, Gamma,
-                               HueSaturationValue, Invert, Math, MixColor, RGBCurves, VectorMath, apply_grading)
+                               HueSaturationValue, Invert, Math, MixColor, RGBCurves, VectorMath, apply_grading,
+                               graded_radiance)
 from ..core.mapping import axis_mapping_matrix, vector_transform_matrix
 from ..core.probe import ProbeError, prepare_radiance
 from ..core.probe_file import EXR_MAGIC, RADIANCE_MAGICS, file_sha256, read_exr
@@ -55,6 +56,11 @@ class NotAnHdriChain(ProbeError):
     def __init__(self, message, node):
         super().__init__(message)
         self.node = node
+
+
+class UniformWorld(NotAnHdriChain):
+    """A world lit by fixed colours only, with no Environment Texture: its lamps come from a bake of that
+    uniform light, and it cannot take an image probe (the comparison's scene world)."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +100,19 @@ class WorldHdri:
     stages: tuple  # the LookupStages of lookup_matrix, the texture mapping first (innermost)
     direction_input: object  # the input socket the world direction enters the stages through
     grading: tuple = ()  # core.color_nodes operations between texture and Background, the texture's first
+
+    @property
+    def described(self):
+        """"'sky.exr'", or "'sky.exr' through 'Gamma', 'Mix'" for an image through colour nodes."""
+        nodes = ", ".join(f"'{operation.node}'" for operation in self.grading)
+        return f"'{self.image.name}'" + (f" through {nodes}" if nodes else "")
+
+    def lighting_radiance(self, pixels):
+        """The radiance this HDRI lights with: its image's ProbePixels ``pixels`` through the colour nodes on the
+        way to its Background."""
+        if not self.grading:
+            return pixels.radiance
+        return graded_radiance(pixels.radiance, self.grading, f"Image {self.described}")
 
 
 @dataclass(frozen=True)
@@ -156,6 +175,7 @@ def find_world_probe(world):
                              "turned into lamps")
         constant += strength * weight * rgb
         seen.append(f"{label} gets its color from a fixed value")
+        fixed_background = background
     taken = branches_note(walk.branches)
     if hdris:
         return WorldProbe(world=world, hdris=tuple(hdris), constant_rgb=tuple(float(c) for c in constant),
@@ -165,8 +185,8 @@ def find_world_probe(world):
                          f"turn into lamps{taken}")
     if not seen:
         raise ProbeError(f"World '{world.name}': no Background shader is connected to the World Output{taken}")
-    raise ProbeError(f"World '{world.name}' has no Environment Texture feeding a Background{taken}: "
-                     + "; ".join(seen))
+    raise UniformWorld(f"World '{world.name}' has no Environment Texture feeding a Background{taken}: "
+                       + "; ".join(seen), fixed_background)
 
 
 def branches_note(branches):

@@ -296,8 +296,8 @@ def draw_overlays(summary, lamp_entries, documents, out, stream):
     probe = summary["path"]
     world = world_in_blend(probe)
     try:
-        if world is not None:  # baked again here as the workers baked it, where the lamps' regions lie
-            radiance = scene_render.baked_world_radiance(*world)
+        if world is not None:  # made again here as the workers made it, where the lamps' regions lie
+            radiance = scene_render.world_lighting_radiance(*world)
         else:
             radiance = prepare_radiance(scene_render.read_image_file(probe), name=probe)
     except (ProbeError, OSError, scene_render.RenderFailure) as error:

@@ -345,19 +345,12 @@ def _square(scene, tmp_path):
     environment_world(scene, write_exr(tmp_path / "probe.exr", np.ones((16, 16, 3))))
 
 
-def _no_texture(scene, tmp_path):
-    environment_world(scene, generated_image("grey", np.ones((16, 32, 3), np.float32)))
-    tree = scene.world.node_tree
-    tree.nodes.remove(tree.nodes["Environment Texture"])
-
-
 def _small_probe(scene, tmp_path):
     environment_world(scene, generated_image("grey", np.ones((16, 32, 3), np.float32)))
 
 
 @pytest.mark.parametrize("setup, count, message", [
     (lambda scene, tmp_path: setattr(scene, "world", None), 8, "has no world"),
-    (_no_texture, 8, "no Environment Texture"),
     (_missing_file, 8, "missing on disk"),
     (_square, 8, "16x16.*twice as wide"),
     (_black, 8, "every pixel is black"),

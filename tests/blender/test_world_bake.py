@@ -340,6 +340,21 @@ def test_a_world_with_no_output_and_a_night_sky_are_refused(empty_file):
         bake_world(world, TINY)
 
 
+@pytest.mark.parametrize("color, strength", [((0.5, 0.2, 0.1), 3.0), ((1.0, 1.0, 1.0), 1e-3), ((0.02, 0.9, 0.4), 2e4)])
+def test_a_world_of_one_fixed_colour_becomes_lamps_of_its_energy(empty_file, color, strength):
+    """Blender's default world is a Background of a fixed colour: a uniform sky, which lights every normal
+    with pi c s and holds 4 pi c s in all, so that is the lamps' total (the comparison still refuses such a
+    scene world for an image probe: tests/compare/test_options.py)."""
+    world = new_world(empty_file)
+    background = world.node_tree.nodes["Background"]
+    background.inputs["Color"].default_value = (*color, 1.0)
+    background.inputs["Strength"].default_value = strength
+    assert bpy.ops.world.median_cut_lights(count=8) == {"FINISHED"}
+    document = constellation_document(empty_file)
+    np.testing.assert_allclose(document["total_rgb"], 4.0 * math.pi * strength * np.asarray(color), rtol=1e-5)
+    assert len(document["lights"]) == 8 and document["blender"]["bake"]["width"] == BakeSettings().width
+
+
 def test_create_lights_on_a_sky_and_the_panel_state(empty_file, tmp_path):
     world, sky = sky_world(empty_file, elevation_deg=20.0, rotation_deg=30.0)
     assert bpy.ops.world.median_cut_lights(count=16) == {"FINISHED"}

@@ -10,7 +10,9 @@ import bpy
 import numpy as np
 import pytest
 
+import addon
 from addon.blender import scene_render
+from addon.blender.lamps import constellation_document
 from addon.comparison.model import (probe_file, probe_labels, probe_names, with_probe_file, world_in_blend,
                                     world_probe_name)
 from addon.comparison.options import parse_options
@@ -179,6 +181,46 @@ def test_a_world_probe_renders_on_a_worker_as_it_does_at_home(worlds_blend, tmp_
         overlay = bpy.data.images.load(str(out / summary["overlays"]["median-cut"]["4"]))
         assert tuple(overlay.size) == (1024, 512)
         bpy.data.images.remove(overlay)
+
+
+@pytest.fixture
+def create_lights():
+    """The add-on registered for the test (it is already where the Blender tests ran first in this session)."""
+    registered = hasattr(bpy.types, "WORLD_OT_median_cut_lights")
+    if not registered:
+        addon.register()
+    yield bpy.ops.world.median_cut_lights
+    if not registered:
+        addon.unregister()
+
+
+def test_the_reports_world_map_is_the_one_create_lights_cut(worlds_blend, tmp_path, create_lights):
+    """The map the report draws a world's regions on: the HDRI's own pixels for a world lit by one, the bake
+    for a procedural one, the uniform colour's map for a fixed colour; each the size of the operator's light
+    list, with nothing appended left behind."""
+    pixels = np.random.default_rng(4).random((16, 32, 3), dtype=np.float32)
+    write_exr(tmp_path / "sky.exr", pixels)
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    world = bpy.data.worlds.new("Hdri")
+    if bpy.app.version < (5, 0, 0):
+        world.use_nodes = True
+    texture = world.node_tree.nodes.new("ShaderNodeTexEnvironment")
+    texture.image = bpy.data.images.load(str(tmp_path / "sky.exr"))
+    world.node_tree.links.new(texture.outputs["Color"], world.node_tree.nodes["Background"].inputs["Color"])
+    bpy.data.libraries.write(str(tmp_path / "hdri.blend"), {world}, fake_user=True)
+    for blend, name in ((tmp_path / "hdri.blend", "Hdri"), (worlds_blend, "Grey"), (worlds_blend, "Ramp")):
+        bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+        radiance = scene_render.world_lighting_radiance(str(blend), name)
+        assert not bpy.data.worlds and not bpy.data.images
+        if name == "Hdri":
+            np.testing.assert_array_equal(radiance, pixels)
+        elif name == "Grey":
+            np.testing.assert_allclose(radiance, 0.5, rtol=1e-6)
+        scene = bpy.context.scene
+        scene_render.set_world(scene, str(blend), name)
+        assert create_lights(count=4) == {"FINISHED"}
+        source = constellation_document(scene)["source"]
+        assert (source["height"], source["width"]) == radiance.shape[:2]
 
 
 def ramp_sh9_rms():

@@ -5,7 +5,6 @@ import time
 import bpy
 
 from ...core.color import luminance
-from ...core.color_nodes import graded_radiance
 from ...core.extract import METHODS
 from ...core.light_formats import require_blender_suns_hold
 from ...core.light_list import light_list_document
@@ -19,7 +18,7 @@ from ..rig import build_rig, followable_hdri, followed_source, release_rotation_
 from ..shared_world import check_world_edits, release_world
 from ..world_cache import world_pixels
 from ..world_bake import BakeSettings, bake_steps, bake_world, baked_world_map
-from ..world_probe import NotAnHdriChain, WorldProbe, branches_note, find_world_probe
+from ..world_probe import NotAnHdriChain, WorldHdri, WorldProbe, branches_note, find_world_probe
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
 
@@ -121,7 +120,7 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
                 return self.baked_world_lights(context, progress)
             check_world_edits(context.scene, probe, self.hide_world_lighting, self.keep_glossy, followable_hdri(probe))
             progress.update(0.05)
-            pixels, derived = world_pixels(probe, _graded)
+            pixels, derived = world_pixels(probe, WorldHdri.lighting_radiance)
             progress.update(0.5)
             made = world_lights(derived, self.count, self.method, self.horizon_split)
             return probe, pixels, made
@@ -187,13 +186,6 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
         self.report({"INFO"}, f"Created {len(made.light_set.lights)} lights from {_describe(probe)} in "
                               f"{seconds:.2f} s; total irradiance {irradiance:.4g} W/m²; "
                               f"irradiance error rms {quality['rms']:.2%}, max {quality['max']:.2%}")
-
-
-def _graded(hdri, pixels):
-    """The radiance ``hdri`` lights with: its image's, through the colour nodes on the way to its Background."""
-    if not hdri.grading:
-        return pixels.radiance
-    return graded_radiance(pixels.radiance, hdri.grading, f"Image {_named(hdri)}")
 
 
 def _grading_record(hdri):
@@ -269,18 +261,12 @@ def _describe(probe):
     if not probe.hdris:
         return f"a bake of world '{probe.world.name}'"
     if len(probe.hdris) == 1 and not any(probe.constant_rgb):
-        what = _named(probe.hdris[0])
+        what = probe.hdris[0].described
     else:
-        what = " + ".join([f"{_named(hdri)} x {hdri.strength:.3g}" for hdri in probe.hdris]
+        what = " + ".join([f"{hdri.described} x {hdri.strength:.3g}" for hdri in probe.hdris]
                           + ([f"a uniform colour ({', '.join(f'{c:.3g}' for c in probe.constant_rgb)})"]
                              if any(probe.constant_rgb) else []))
     return what + branches_note(probe.branches)
-
-
-def _named(hdri):
-    """"'sky.exr'", or "'sky.exr' through 'Gamma', 'Mix'" for an image through colour nodes."""
-    nodes = ", ".join(f"'{operation.node}'" for operation in hdri.grading)
-    return f"'{hdri.image.name}'" + (f" through {nodes}" if nodes else "")
 
 
 class _Progress:
