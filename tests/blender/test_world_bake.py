@@ -355,6 +355,19 @@ def test_a_world_of_one_fixed_colour_becomes_lamps_of_its_energy(empty_file, col
     assert len(document["lights"]) == 8 and document["blender"]["bake"]["width"] == BakeSettings().width
 
 
+def test_an_environment_texture_that_feeds_no_background_is_named_in_a_warning(empty_file, capfd):
+    world, _, _ = environment_world(empty_file, generated_image("sky", np.ones((8, 16, 3), np.float32)))
+    world.node_tree.links.remove(world.node_tree.nodes["Background"].inputs["Color"].links[0])
+    capfd.readouterr()
+    assert bpy.ops.world.median_cut_lights(count=4) == {"FINISHED"}
+    assert ("World 'World' lights with a fixed colour only: its Environment Texture 'Environment Texture' feeds no "
+            "Background, so these lamps are of that colour") in capfd.readouterr().out
+    capfd.readouterr()
+    new_world(empty_file)
+    assert bpy.ops.world.median_cut_lights(count=4) == {"FINISHED"}
+    assert "feeds no Background" not in capfd.readouterr().out  # a world of a fixed colour and nothing else
+
+
 def test_create_lights_on_a_sky_and_the_panel_state(empty_file, tmp_path):
     world, sky = sky_world(empty_file, elevation_deg=20.0, rotation_deg=30.0)
     assert bpy.ops.world.median_cut_lights(count=16) == {"FINISHED"}

@@ -18,7 +18,7 @@ from ..rig import build_rig, followable_hdri, followed_source, release_rotation_
 from ..shared_world import check_world_edits, release_world
 from ..world_cache import world_pixels
 from ..world_bake import BakeSettings, bake_steps, bake_world, baked_world_map
-from ..world_probe import NotAnHdriChain, WorldHdri, WorldProbe, branches_note, find_world_probe
+from ..world_probe import NotAnHdriChain, UniformWorld, WorldHdri, WorldProbe, branches_note, find_world_probe
 from ..world_visibility import hide_world_lighting, restore_world_lighting
 
 
@@ -170,6 +170,10 @@ class WORLD_OT_median_cut_lights(bpy.types.Operator):
                 "one lamp cannot be split" if self.count == 1 else
                 f"the {METHODS[self.method].label} method places its lamps freely" if METHODS[self.method].fitted else
                 "the world's Mapping tilts its up axis, so the horizon is no row of the HDRI"))
+        unlinked = _unlinked_environment_textures(probe.world) if not probe.hdris else []
+        if unlinked:
+            self.report({"WARNING"}, f"World '{probe.world.name}' lights with a fixed colour only: its Environment "
+                                     f"Texture '{unlinked[0]}' feeds no Background, so these lamps are of that colour")
         if not probe.hdris and followed is None:
             self.report({"WARNING"}, "These lamps were made from a bake of the world: they do not follow its later "
                                      "changes; the panel says when it has changed, and Update Lights bakes it again")
@@ -253,6 +257,18 @@ def _needs_bake(world):
     except ProbeError:
         return False  # execute says what is wrong
     return False
+
+
+def _unlinked_environment_textures(world):
+    """The names of the Environment Textures of a world that lights with fixed colours only (world_probe.UniformWorld):
+    none of them reaches its light, which is seldom what was meant."""
+    try:
+        find_world_probe(world)
+    except UniformWorld:
+        return [node.name for node in world.node_tree.nodes if node.type == "TEX_ENVIRONMENT"]
+    except ProbeError:
+        pass
+    return []
 
 
 def _describe(probe):
