@@ -37,8 +37,8 @@ from ..core.probe import ProbeError
 from ..core.sphere import row_solid_angles
 from ..core.sun_disc import sky_sun_direction, window_irradiance
 from ..core.world_mix import MapSource
-from .world_probe import (DIFFUSE_RAY, ValueHolder, diffuse_ray_value, fixed_value, fixed_value_holder, lookup_stages,
-                          read_file_image, socket_source)
+from .world_probe import (DIFFUSE_RAY, ValueHolder, diffuse_ray_value, fixed_value, fixed_value_holder, image_origin,
+                          image_settings, lookup_stages, read_file_image, socket_source)
 from .world_visibility import added_node_names
 
 NAME = "Median Cut Lights Bake"  # the temporary scene, camera and world copies
@@ -353,7 +353,8 @@ def _check_light(world, radiance, suns):
 
 def _rna_state(struct, depth):
     """The settings of an RNA struct, nested structs and collections (a Color Ramp's stops, a curve's
-    points) down to ``depth``, as plain values; IDs by name (an image also by file)."""
+    points) down to ``depth``, as plain values; IDs by name (an image also by its settings and where its pixels
+    come from, world_probe.image_origin; painting on it changes the key once, when it first has unsaved edits)."""
     state = []
     for prop in struct.bl_rna.properties:
         name = prop.identifier
@@ -362,7 +363,9 @@ def _rna_state(struct, depth):
             continue
         value = getattr(struct, name, None)
         if prop.type == "POINTER":
-            if isinstance(value, bpy.types.ID):
+            if isinstance(value, bpy.types.Image):  # its file's times too: a file replaced and reloaded bakes again
+                value = (value.name, value.is_dirty) + image_settings(value) + (image_origin(value),)
+            elif isinstance(value, bpy.types.ID):
                 value = (value.name, getattr(value, "filepath", ""))
             elif value is not None and depth > 0:
                 value = _rna_state(value, depth - 1)

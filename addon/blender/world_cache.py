@@ -18,7 +18,6 @@ is dropped, when free memory is less than it takes.
 """
 
 import hashlib
-import os
 from dataclasses import dataclass
 
 import bpy
@@ -29,7 +28,7 @@ from ..core.pipeline import DerivedWorld, derive_world
 from ..core.probe import ProbeError, free_memory_bytes, prepare_radiance
 from ..core.probe_file import read_probe_pixels
 from ..core.world_mix import MapSource
-from .world_probe import SCENE_LINEAR_SPACES, read_world_image
+from .world_probe import SCENE_LINEAR_SPACES, image_origin, image_settings, read_world_image
 
 
 @dataclass
@@ -127,19 +126,8 @@ def _world_key(probe):
 def _image_key(image):
     if image.is_dirty:
         return None
-    colorspace = image.colorspace_settings
-    common = (image.name, image.as_pointer(), image.source, image.filepath, colorspace.name, colorspace.is_data,
-              image.alpha_mode, image.use_half_precision)
+    common = (image.name, image.as_pointer()) + image_settings(image)
     if image.packed_file is not None:
         return common + ("packed", hashlib.sha256(bytes(image.packed_file.data)).hexdigest())
-    if image.source == "GENERATED":
-        return common + ("generated", image.generated_type, tuple(image.generated_color), image.generated_width,
-                         image.generated_height, image.use_generated_float)
-    if image.source != "FILE":
-        return None
-    path = os.path.normpath(bpy.path.abspath(image.filepath, library=image.library))
-    try:
-        stat = os.stat(path)
-    except OSError:
-        return None
-    return common + ("file", path, stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns)
+    origin = image_origin(image)
+    return None if origin is None or origin[0] == "missing" else common + origin

@@ -194,6 +194,33 @@ def branches_note(branches):
     return f" (lighting follows {'; '.join(branches)})" if branches else ""
 
 
+def image_settings(image):
+    """An image's settings that change the pixels a render gets from it: source, file path, colour space,
+    alpha mode and half-float storage."""
+    colorspace = image.colorspace_settings
+    return (image.source, image.filepath, colorspace.name, colorspace.is_data, image.alpha_mode,
+            image.use_half_precision)
+
+
+def image_origin(image):
+    """Where an image's pixels come from, cheaply (no pixel is read): ("packed", its size), ("generated", its
+    settings…), ("file", path, device, inode, size, modification and status-change times), ("missing", path)
+    for a file that cannot be found, or None for another source (a movie, a sequence)."""
+    if image.packed_file is not None:
+        return ("packed", image.packed_file.size)
+    if image.source == "GENERATED":
+        return ("generated", image.generated_type, tuple(image.generated_color), image.generated_width,
+                image.generated_height, image.use_generated_float)
+    if image.source != "FILE":
+        return None
+    path = os.path.normpath(bpy.path.abspath(image.filepath, library=image.library))
+    try:
+        stat = os.stat(path)
+    except OSError:
+        return ("missing", path)
+    return ("file", path, stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns)
+
+
 def read_world_image(image):
     """ProbePixels of ``image``: an EXR on disk through OpenEXR, a .hdr on disk by the core's decoder,
     anything else (packed, generated, 8-bit) through ``image.pixels`` as Blender decodes it for rendering."""

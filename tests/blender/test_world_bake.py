@@ -21,6 +21,8 @@ from addon.core.probe import ProbeError
 from addon.core.sphere import aim_quaternion, direction_from_angles, row_solid_angles
 from addon.core.sun_disc import window_centroid
 
+from tests.exr_files import write_exr
+
 from .worlds import environment_world, generated_image, new_world
 
 TINY = BakeSettings(width=128, height=64, samples=1, strips=2)
@@ -264,6 +266,32 @@ def test_rerun_on_an_unchanged_world_does_not_bake(empty_file, monkeypatch):
     np.testing.assert_array_equal(again.radiance, first.radiance)
     sky.sun_elevation = math.radians(30.0)
     assert not bake_world(world, TINY).cached and len(renders) == 2 * made
+
+
+def test_an_image_file_replaced_and_reloaded_bakes_again(empty_file, tmp_path):
+    """A gradient mixed with an HDRI file (so the world is baked): the file rewritten with twice its radiance
+    and reloaded gives a new bake with the new pixels, not the cached one of the old."""
+    world = gradient_world(empty_file)
+    tree = world.node_tree
+    path = write_exr(tmp_path / "flat.exr", np.full((16, 32, 3), 3.0, np.float32))
+    texture = tree.nodes.new("ShaderNodeTexEnvironment")
+    texture.image = bpy.data.images.load(str(path))
+    flat = tree.nodes.new("ShaderNodeBackground")
+    tree.links.new(texture.outputs["Color"], flat.inputs["Color"])
+    mix = tree.nodes.new("ShaderNodeMixShader")
+    mix.inputs["Fac"].default_value = 0.25
+    tree.links.new(tree.nodes["Background"].outputs[0], mix.inputs[1])
+    tree.links.new(flat.outputs[0], mix.inputs[2])
+    tree.links.new(mix.outputs[0], tree.nodes["World Output"].inputs["Surface"])
+    first = bake_world(world, TINY)
+    np.testing.assert_allclose(_energy(first.radiance), 0.75 * 2.0 * math.pi + 0.25 * 3.0 * 4.0 * math.pi, rtol=2e-3)
+    assert bake_world(world, TINY).cached
+    os.remove(path)  # a new file in its place, as an image editor saving over it makes
+    write_exr(path, np.full((16, 32, 3), 6.0, np.float32))
+    texture.image.reload()
+    second = bake_world(world, TINY)
+    assert not second.cached and second.key != first.key
+    np.testing.assert_allclose(_energy(second.radiance), 0.75 * 2.0 * math.pi + 0.25 * 6.0 * 4.0 * math.pi, rtol=2e-3)
 
 
 def test_nothing_is_left_behind_after_a_bake_an_error_or_a_cancel(empty_file, monkeypatch):
