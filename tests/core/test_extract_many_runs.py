@@ -265,17 +265,23 @@ def test_identical_runs_write_identical_summaries_but_for_their_timings(tmp_path
             assert (runs[0] / name).read_bytes() == (runs[1] / name).read_bytes(), name
 
 
+def linked_library(tmp_path, count):
+    """tmp_path/library holding ``count`` probes p000.exr… , links to one small probe."""
+    library = tmp_path / "library"
+    library.mkdir()
+    small_probe(tmp_path / "sky.exr", (3, 9))
+    for k in range(count):
+        (library / f"p{k:03}.exr").symlink_to(tmp_path / "sky.exr")
+    return library
+
+
 @pytest.mark.parametrize("cluster", [[], ["--workers", "1"]], ids=["sequential", "cluster"])
 def test_ctrl_c_ends_in_one_line_and_status_130_with_the_ledger_whole_and_a_resume_finishes(tmp_path, cluster):
     """Ctrl+C goes to the whole process group, as a terminal sends it: the local cluster's workers too."""
     if cluster:
         pytest.importorskip("distributed")
-    library, out = tmp_path / "library", tmp_path / "out"
-    small_probe(tmp_path / "sky.exr", (3, 9))
     count = 120
-    for k in range(count):
-        (library / f"p{k:03}.exr").parent.mkdir(exist_ok=True)
-        (library / f"p{k:03}.exr").symlink_to(tmp_path / "sky.exr")
+    library, out = linked_library(tmp_path, count), tmp_path / "out"
     # Its own process group, as a terminal's foreground job, with SIGINT not ignored (as a shell without job
     # control leaves it for a background job, and so for a pytest started there and its children).
     process = subprocess.Popen([sys.executable, "-m", "addon", "extract-many", str(library), "-n", "2", "--out",
@@ -305,12 +311,8 @@ def test_ctrl_c_ends_in_one_line_and_status_130_with_the_ledger_whole_and_a_resu
 def test_a_large_library_rewrites_its_summaries_a_few_times_and_ends_with_every_entry(tmp_path, monkeypatch):
     """Both summaries grow with the library: rewritten after every probe, 1500 tiny probes spent 38 of their 45 s
     on them. Now at most once a second (and 5 % of the run), and once more at the end."""
-    library, out = tmp_path / "library", tmp_path / "out"
-    small_probe(tmp_path / "sky.exr", (3, 9))
     count = 300
-    for k in range(count):
-        (library / f"p{k:03}.exr").parent.mkdir(exist_ok=True)
-        (library / f"p{k:03}.exr").symlink_to(tmp_path / "sky.exr")
+    library, out = linked_library(tmp_path, count), tmp_path / "out"
     writes = []
     real_write = extract_many.Library.write
     monkeypatch.setattr(extract_many.Library, "write", lambda self, probes: writes.append(1) or real_write(self, probes))
