@@ -115,6 +115,8 @@ GRADINGS = {
                                      Color2=(0.3, 0.8, 1.5, 1.0)),
     "legacy mixrgb screen clamped": single("ShaderNodeMixRGB", "Color2", blend_type="SCREEN", Fac=1.3, use_clamp=True,
                                            Color1=(0.3, 0.8, 0.5, 1.0)),
+    "legacy mixrgb, alpha of a colour 0.25": single("ShaderNodeMixRGB", "Color1", blend_type="MIX", Fac=0.7,
+                                                    use_alpha=True, Color2=(0.3, 0.8, 1.5, 0.25)),
     "vector math multiply": single("ShaderNodeVectorMath", "Vector", "Vector", operation="MULTIPLY",
                                    Vector_001=(0.5, 2.0, 1.0)),
     "vector math scale": single("ShaderNodeVectorMath", "Vector", "Vector", operation="SCALE", Scale=1.7),
