@@ -185,6 +185,9 @@ def find_world_probe(world):
                          f"turn into lamps{taken}")
     if not seen:
         raise ProbeError(f"World '{world.name}': no Background shader is connected to the World Output{taken}")
+    if not np.any(constant > 0.0):
+        raise ProbeError(f"World '{world.name}' lights with a fixed colour that gives no light (black, or Strength "
+                         f"0){taken}: nothing to turn into lamps")
     raise UniformWorld(f"World '{world.name}' has no Environment Texture feeding a Background{taken}: "
                        + "; ".join(seen), fixed_background)
 

@@ -383,6 +383,18 @@ def test_a_world_of_one_fixed_colour_becomes_lamps_of_its_energy(empty_file, col
     assert len(document["lights"]) == 8 and document["blender"]["bake"]["width"] == BakeSettings().width
 
 
+@pytest.mark.parametrize("color, strength", [((0.0, 0.0, 0.0), 1.0), ((0.5, 0.5, 0.5), 0.0)])
+def test_a_world_of_one_fixed_colour_that_gives_no_light_is_refused_in_one_line(empty_file, color, strength):
+    world = new_world(empty_file)
+    background = world.node_tree.nodes["Background"]
+    background.inputs["Color"].default_value = (*color, 1.0)
+    background.inputs["Strength"].default_value = strength
+    with pytest.raises(RuntimeError, match="World 'World' lights with a fixed colour that gives no light \\(black, "
+                                           "or Strength 0\\): nothing to turn into lamps"):
+        bpy.ops.world.median_cut_lights(count=4)
+    assert not bpy.data.objects and not bpy.data.collections
+
+
 def test_an_environment_texture_that_feeds_no_background_is_named_in_a_warning(empty_file, capfd):
     world, _, _ = environment_world(empty_file, generated_image("sky", np.ones((8, 16, 3), np.float32)))
     world.node_tree.links.remove(world.node_tree.nodes["Background"].inputs["Color"].links[0])
