@@ -38,7 +38,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from machine import is_idle, load_average, machine_report, record  # noqa: E402
+from machine import add_record_options, load_average, load_before_runs, machine_report, record  # noqa: E402
 from probe_world import world_lit_by  # noqa: E402
 
 PROBES = os.path.join(REPO, "out", "benchmark-probes")
@@ -58,20 +58,14 @@ def main():
                                                            "scratch folder: thefranke/mediancut writes test.bmp)")
     parser.add_argument("--baseline", metavar="CHECKOUT", help="another checkout (git worktree add /tmp/main main) "
                                                                "whose command line runs alternately with this one's")
-    parser.add_argument("--record", metavar="FILE", help="also write the report to FILE, only if the machine "
-                                                         "was idle (1-minute load average at most 1 before the runs, other "
-                                                         "programs at most 0.25 cores during them)")
-    parser.add_argument("--force", action="store_true", help="with --record: write it even under load")
+    add_record_options(parser)
     parser.add_argument("--worker", nargs=4, metavar=("KIND", "PROBE", "COUNT", "METHOD"), help=argparse.SUPPRESS)
     arguments = parser.parse_args()
     if arguments.worker:
         return worker(*arguments.worker)
     if arguments.peer and not (os.path.isfile(arguments.peer) and os.access(arguments.peer, os.X_OK)):
         parser.error(f"--peer {arguments.peer}: not an executable program")
-    loads = [load_average()]
-    if arguments.record and not arguments.force and not is_idle(loads):
-        sys.exit(f"not measuring for --record {arguments.record}: the 1-minute load average is {loads[0]:.2f}, "
-                 "above 1, so the figures would not be comparable (--force records them anyway)")
+    loads = load_before_runs(arguments)
     rows, stage_rows = [], []
     for size in arguments.sizes:
         probes = {fmt: benchmark_probe(size, fmt) for fmt in arguments.formats}

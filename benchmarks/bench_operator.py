@@ -36,7 +36,7 @@ REPO = os.path.dirname(BENCHMARKS)
 sys.path.insert(0, REPO)  # the add-on, for --record (a session puts its own checkout first)
 sys.path.insert(0, BENCHMARKS)
 
-from machine import is_idle, load_average, machine_report, record  # noqa: E402
+from machine import add_record_options, load_average, load_before_runs, machine_report, record  # noqa: E402
 from probe_world import world_lit_by  # noqa: E402
 
 WIDTH = 8192
@@ -53,10 +53,7 @@ def main():
                         help="folder for the 8K EXR (made on first use)")
     parser.add_argument("--baseline", metavar="CHECKOUT", help="another checkout (git worktree add /tmp/main main) "
                                                                "whose add-on runs alternately with this one's")
-    parser.add_argument("--record", metavar="FILE", help="also write the report to FILE, only if the machine "
-                                                         "was idle (1-minute load average at most 1 before the runs, other "
-                                                         "programs at most 0.25 cores during them)")
-    parser.add_argument("--force", action="store_true", help="with --record: write it even under load")
+    add_record_options(parser)
     parser.add_argument("--profile", type=int, metavar="LINES", help="instead: cProfile of one first run, the "
                                                                      "LINES functions of most cumulative time")
     parser.add_argument("--session", nargs=3, metavar=("CHECKOUT", "PROBE", "COUNTS"), help=argparse.SUPPRESS)
@@ -68,10 +65,7 @@ def main():
     if arguments.profile:
         return subprocess.run([sys.executable, __file__, "--session", REPO, probe, "", "--profile",
                                str(arguments.profile)], check=True).returncode
-    loads = [load_average()]
-    if arguments.record and not arguments.force and not is_idle(loads):
-        sys.exit(f"not measuring for --record {arguments.record}: the 1-minute load average is {loads[0]:.2f}, "
-                 "above 1, so the figures would not be comparable (--force records them anyway)")
+    loads = load_before_runs(arguments)
     checkouts = {"this checkout": REPO}
     if arguments.baseline:
         checkouts["--baseline"] = os.path.abspath(arguments.baseline)

@@ -92,6 +92,25 @@ def is_idle(loads):
     return loads[0] <= IDLE_LOAD and others <= IDLE_OTHER_CORES
 
 
+def add_record_options(parser):
+    """--record FILE and --force, as every benchmark that records its report has them."""
+    parser.add_argument("--record", metavar="FILE", help="also write the report to FILE, only if the machine was idle "
+                                                         "(1-minute load average at most 1 before the runs, other "
+                                                         "programs at most 0.25 cores during them)")
+    parser.add_argument("--force", action="store_true", help="with --record: write it even under load")
+
+
+def load_before_runs(arguments):
+    """[the 1-minute load average now], the first of a run's loads; exits with the reason where --record
+    (without --force) is asked on a machine that is not idle."""
+    loads = [load_average()]
+    if arguments.record and not arguments.force and not is_idle(loads):
+        raise SystemExit(f"not measuring for --record {arguments.record}: the 1-minute load average is "
+                         f"{loads[0]:.2f}, above 1, so the figures would not be comparable (--force records them "
+                         "anyway)")
+    return loads
+
+
 def record(path, report, loads, force=False):
     """Write ``report`` to ``path`` (--record), all or nothing; refused, exiting with the reason, where the
     machine was not idle (is_idle), unless ``force``."""
