@@ -354,7 +354,8 @@ def _check_light(world, radiance, suns):
 def _rna_state(struct, depth):
     """The settings of an RNA struct, nested structs and collections (a Color Ramp's stops, a curve's
     points) down to ``depth``, as plain values; IDs by name (an image also by its settings and where its pixels
-    come from, world_probe.image_origin; painting on it changes the key once, when it first has unsaved edits)."""
+    come from, world_probe.image_origin, portably: a baked rig keeps the key in the .blend; painting on it
+    changes the key once, when it first has unsaved edits)."""
     state = []
     for prop in struct.bl_rna.properties:
         name = prop.identifier
@@ -363,8 +364,8 @@ def _rna_state(struct, depth):
             continue
         value = getattr(struct, name, None)
         if prop.type == "POINTER":
-            if isinstance(value, bpy.types.Image):  # its file's times too: a file replaced and reloaded bakes again
-                value = (value.name, value.is_dirty) + image_settings(value) + (image_origin(value),)
+            if isinstance(value, bpy.types.Image):  # a file replaced and reloaded bakes again
+                value = (value.name, value.is_dirty) + image_settings(value) + (image_origin(value, portable=True),)
             elif isinstance(value, bpy.types.ID):
                 value = (value.name, getattr(value, "filepath", ""))
             elif value is not None and depth > 0:

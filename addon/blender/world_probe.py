@@ -205,10 +205,12 @@ def image_settings(image):
             image.use_half_precision)
 
 
-def image_origin(image):
+def image_origin(image, portable=False):
     """Where an image's pixels come from, cheaply (no pixel is read): ("packed", its size), ("generated", its
     settings…), ("file", path, device, inode, size, modification and status-change times), ("missing", path)
-    for a file that cannot be found, or None for another source (a movie, a sequence)."""
+    for a file that cannot be found, or None for another source (a movie, a sequence). ``portable`` keeps of a
+    file only its path as the image names it, its size and modification time, which a copy of the project on
+    another machine keeps too: for keys saved in a .blend (a baked rig's record)."""
     if image.packed_file is not None:
         return ("packed", image.packed_file.size)
     if image.source == "GENERATED":
@@ -220,7 +222,9 @@ def image_origin(image):
     try:
         stat = os.stat(path)
     except OSError:
-        return ("missing", path)
+        return ("missing", image.filepath if portable else path)
+    if portable:
+        return ("file", image.filepath, stat.st_size, stat.st_mtime_ns)
     return ("file", path, stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns, stat.st_ctime_ns)
 
 
