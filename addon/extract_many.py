@@ -5,14 +5,14 @@ not searched). Its light list goes to DIR under the same relative path (``sky/no
 ``DIR/sky/noon.json``, with ``noon-regions.png`` for --overlay), renamed only where that name would be
 another's (``output_stems``). ``DIR/summary.json`` is the ledger, with ``DIR/summary.csv`` beside it,
 rewritten whole as probes finish (at most once a second and for at most SUMMARY_SHARE of the run, since
-both grow with the library) and at the end, also after Ctrl+C; a run killed outright may leave the
-light lists of its last second unlisted, and the next run makes them again. A probe whose entry has the same source hash and settings, and whose
-outputs are there, is skipped, so an interrupted run resumes and a second run does nothing. What the
-ledger says an earlier run wrote for a probe that is gone, or under another name or format, is removed,
-so the summary describes what DIR holds. A probe that cannot be read as one is listed there and at the
-end, and the others go on (it is tried again only when the file or the settings change). With
---workers or --scheduler every probe is a Dask task that gets the file's bytes from the cluster; the
-client alone writes DIR.
+both grow with the library) and at the end, also after Ctrl+C; a run killed outright may leave the light
+lists of its last second unlisted, and the next run makes them again. A probe whose entry has the same
+source hash and settings, and whose outputs are there, is skipped, so an interrupted run resumes and a
+second run does nothing. What the ledger says an earlier run wrote for a probe that is gone, or under
+another name or format, is removed, so the summary describes what DIR holds. A probe that cannot be read
+as one is listed there and at the end, and the others go on (it is tried again only when the file or the
+settings change). With --workers or --scheduler every probe is a Dask task that gets the file's bytes
+from the cluster; the client alone writes DIR.
 """
 
 import collections

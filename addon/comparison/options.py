@@ -14,7 +14,7 @@ from ..arguments import OneLineParser, angle_scale, choice_of, percent, positive
 from ..blender.scene_render import (RenderFailure, blend_world_names, check_world, open_scene, read_image_file,
                                      write_sky_worlds)
 from ..cluster import add_cluster_options, cluster_option_problem
-from ..core.extract import METHODS
+from ..core.extract import count_problem
 from ..core.fit_lights import MAX_FIT_LIGHTS
 from ..core.probe import ProbeError, prepare_radiance
 from .model import (DEFAULT_ANGLE_SCALE, DEFAULT_HORIZON_SPLIT, DEFAULT_SHADOWS, DIFFUSE_ALBEDO, ENGINES,
@@ -204,10 +204,10 @@ def check_options(options, default_probe_folder, default_scene):
                               "and the rotation a finite number of degrees")
     options.counts = sorted(set(options.counts))
     options.lamp_methods = [m for m in LAMP_METHODS if m in options.lamp_methods]
-    fitted = [m for m in options.lamp_methods if METHODS[m].fitted]
-    if fitted and options.counts[-1] > MAX_FIT_LIGHTS:
-        raise OptionError(f"--lamp-methods {fitted[0]} places at most {MAX_FIT_LIGHTS} lamps: leave "
-                          f"{' '.join(str(n) for n in options.counts if n > MAX_FIT_LIGHTS)} out of --counts")
+    limited = [m for m in options.lamp_methods if any(count_problem(m, n) for n in options.counts)]
+    if limited:
+        raise OptionError(f"--lamp-methods {limited[0]} places at most {MAX_FIT_LIGHTS} lamps: leave "
+                          f"{' '.join(str(n) for n in options.counts if count_problem(limited[0], n))} out of --counts")
     options.shadow_softness = [s for s in SHADOWS if s in options.shadow_softness]
     if options.angle_scales is None:
         options.angle_scales = [DEFAULT_ANGLE_SCALE]
