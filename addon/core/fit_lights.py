@@ -313,7 +313,8 @@ def fit_to_cells(summary, count, start_directions, extra_starts=()):
             starts[f"k-means {seed}"] = kmeans_directions(vectors[lit] / lengths[lit, None], lengths[lit], count,
                                                           seed)
     if count <= FULL_STEP_LIGHTS:
-        turns = np.random.default_rng(SPREAD_SEED).uniform(0.0, 360.0, (min(MAX_SPREAD_STARTS, SPREAD_STARTS // count), 3))
+        spreads = min(MAX_SPREAD_STARTS, SPREAD_STARTS // count)
+        turns = np.random.default_rng(SPREAD_SEED).uniform(0.0, 360.0, (spreads, 3))
         for index, turn in enumerate(turns):
             starts[f"spread {index}"] = fibonacci_normals(count) @ euler_xyz_matrix(turn).T
     for index, directions in enumerate(extra_starts):

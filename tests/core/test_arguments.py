@@ -17,7 +17,8 @@ def test_extract_rotation_takes_any_spelling_of_a_number(angles, spellings):
     texts = [spell(angle) for angle, spell in zip(angles, spellings)]
     options = build_extract_parser().parse_args(["probe.exr", "-o", "out.json", "--rotation", *texts])
     assert options.rotation == [float(text) for text in texts]
-    assert all(math.isclose(parsed, angle, rel_tol=1e-3, abs_tol=1e-300) for parsed, angle in zip(options.rotation, angles))
+    assert all(math.isclose(parsed, angle, rel_tol=1e-3, abs_tol=1e-300)
+               for parsed, angle in zip(options.rotation, angles))
 
 
 def test_negative_scientific_notation_reaches_the_comparison_options():

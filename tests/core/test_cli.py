@@ -161,8 +161,8 @@ def test_a_probe_whose_name_is_not_utf8_is_one_line_not_a_crash(tmp_path, probe)
                             cwd=REPO, capture_output=True, text=True, timeout=120)
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [  # stderr shows the byte as the escape of its surrogate
-        f"error: {tmp_path}/caf\\udce9.exr: its path is not valid UTF-8, which the image libraries, USD and Dask cannot "
-        "take; rename it"]
+        f"error: {tmp_path}/caf\\udce9.exr: its path is not valid UTF-8, which the image libraries, USD and "
+        "Dask cannot take; rename it"]
     assert not (tmp_path / "out.json").exists()
 
 

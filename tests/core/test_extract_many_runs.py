@@ -315,7 +315,8 @@ def test_a_large_library_rewrites_its_summaries_a_few_times_and_ends_with_every_
     library, out = linked_library(tmp_path, count), tmp_path / "out"
     writes = []
     real_write = extract_many.Library.write
-    monkeypatch.setattr(extract_many.Library, "write", lambda self, probes: writes.append(1) or real_write(self, probes))
+    monkeypatch.setattr(extract_many.Library, "write",
+                        lambda self, probes: writes.append(1) or real_write(self, probes))
     started = time.monotonic()
     status, printed = extract(library, "-n", 2, "--out", out)
     assert status == 0, printed
