@@ -40,11 +40,12 @@ def random_starts(count, starts, seed):
     return directions / np.linalg.norm(directions, axis=2, keepdims=True)
 
 
-def fit_error(probe, radiance, count, extra_starts=()):
-    variance = extract_lights(radiance, count, method="variance")
-    fit = fit_to_cells(cell_summary(radiance), count, [light.direction for light in variance.lights], extra_starts)
+def fit_error(probe, summary, variance, extra_starts=()):
+    """The RMS irradiance error of the fit to CellSummary ``summary`` from the ``variance`` cut's light set, its
+    own starts and ``extra_starts``."""
+    fit = fit_to_cells(summary, len(variance.lights), [light.direction for light in variance.lights], extra_starts)
     lights_irradiance = np.maximum(probe.normals @ fit.directions.T, 0.0) @ luminance(fit.rgb)
-    return relative_error(probe, lights_irradiance)["rms"], irradiance_error(probe, variance)["rms"]
+    return relative_error(probe, lights_irradiance)["rms"]
 
 
 def main():
@@ -69,11 +70,13 @@ def main():
             radiance = np.ones((64, 128, 3), np.float32)
         else:
             radiance = prepare_radiance(read_probe_pixels(path), force_aspect=True, name=path)
-        probe = ProbeIrradiance(radiance)
+        probe, summary = ProbeIrradiance(radiance), cell_summary(radiance)
         sh9 = sh9_irradiance_error(probe, sh9_coefficients(radiance))["rms"]
         for count in arguments.counts:
-            fit, variance = fit_error(probe, radiance, count)
-            best, _ = fit_error(probe, radiance, count, random_starts(count, arguments.starts, arguments.seed))
+            cut = extract_lights(radiance, count, method="variance")
+            variance = irradiance_error(probe, cut)["rms"]
+            fit = fit_error(probe, summary, cut)
+            best = fit_error(probe, summary, cut, random_starts(count, arguments.starts, arguments.seed))
             print(f"| {name} | {count} | {sh9:.3%} | {variance:.3%} | {fit:.3%} | {best:.3%} | "
                   f"{best / sh9 if sh9 > 0.0 else np.inf:.2f} | {best / variance:.2f} |", flush=True)
     print(f"\nload: {os.getloadavg()}")
