@@ -9,8 +9,12 @@ the benchmark and the processes it waited for spent (getrusage): the other progr
 """
 
 import os
-import resource
 import time
+
+try:
+    import resource
+except ImportError:  # Windows: the other programs' cores cannot be told, and the loads decide
+    resource = None
 
 IDLE_LOAD = 1.0  # the highest 1-minute load average before the runs at which figures are comparable
 IDLE_OTHER_CORES = 0.25  # the most cores other programs may have used on average during the runs
@@ -50,7 +54,9 @@ def _machine_busy_seconds():
 
 
 def _own_seconds():
-    """CPU seconds of this process and of every child it has waited for."""
+    """CPU seconds of this process and of every child it has waited for, or None without getrusage."""
+    if resource is None:
+        return None
     return sum(usage.ru_utime + usage.ru_stime for usage in (resource.getrusage(resource.RUSAGE_SELF),
                                                             resource.getrusage(resource.RUSAGE_CHILDREN)))
 
@@ -63,7 +69,7 @@ def other_cores():
     be told (no /proc/stat, or less than MEASURED_SECONDS since)."""
     started, busy, own = _START
     elapsed, busy_now = time.monotonic() - started, _machine_busy_seconds()
-    if busy is None or busy_now is None or elapsed < MEASURED_SECONDS:
+    if busy is None or busy_now is None or own is None or elapsed < MEASURED_SECONDS:
         return None
     return max(0.0, (busy_now - busy) - (_own_seconds() - own)) / elapsed
 
