@@ -22,7 +22,7 @@ from addon.core.color import luminance  # noqa: E402
 from addon.core.extract import extract_lights  # noqa: E402
 from addon.core.fit_lights import cell_summary, fit_to_cells  # noqa: E402
 from addon.core.irradiance import ProbeIrradiance, irradiance_error, relative_error  # noqa: E402
-from addon.core.probe import prepare_radiance  # noqa: E402
+from addon.core.probe import ProbeError, prepare_radiance  # noqa: E402
 from addon.core.probe_file import read_probe_pixels  # noqa: E402
 from addon.core.spherical_harmonics import sh9_coefficients, sh9_irradiance_error  # noqa: E402
 
@@ -69,7 +69,10 @@ def main():
         if path is None:
             radiance = np.ones((64, 128, 3), np.float32)
         else:
-            radiance = prepare_radiance(read_probe_pixels(path), force_aspect=True, name=path)
+            try:
+                radiance = prepare_radiance(read_probe_pixels(path), force_aspect=True, name=path)
+            except ProbeError as error:
+                parser.exit(2, f"{parser.prog}: error: {error}\n")
         probe, summary = ProbeIrradiance(radiance), cell_summary(radiance)
         sh9 = sh9_irradiance_error(probe, sh9_coefficients(radiance))["rms"]
         for count in arguments.counts:
